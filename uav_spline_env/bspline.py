@@ -1,0 +1,399 @@
+"""Clamped B-splines on [0, 1]: batched basis matrices, pinned least-squares fits, knot rules.
+
+A spline is ``(knots, control_points, degree)`` exactly as :class:`scipy.interpolate.BSpline`
+takes it: ``knots`` has ``n + degree + 1`` entries with ``degree + 1`` zeros at the start and
+``degree + 1`` ones at the end, ``control_points`` is ``(n, 3)``. The *interior* knots are the
+``n - degree - 1`` entries strictly between.
+
+Everything here is batched: a leading axis ``P`` of knot vectors (a GA population, a vector of
+envs) is evaluated in one call. Basis values come from the Cox-de Boor triangle restricted to
+the active span; derivative bases from the same triangle's lower-degree levels (the derivative recurrence), so
+``C^(d)(u) = B_d(u) @ c`` with dense ``B_d`` matrices that the cost and its gradient reuse.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import BSpline
+
+__all__ = [
+    "Spline",
+    "basis_matrices",
+    "chord_knots",
+    "clamp",
+    "evaluate_batch",
+    "fit_control_points",
+    "min_knot_gap",
+    "parameterize",
+    "repair_knots",
+    "uniform_knots",
+]
+
+#: Relative weight of the second-difference regulariser in :func:`fit_control_points`; scaled
+#: by the mean diagonal of ``B^T B`` so it is dimensionless. Small enough to change a well-posed
+#: fit by ~1e-6 m, large enough that coincident knots or few waypoints never make it singular.
+DEFAULT_REGULARIZATION = 1e-6
+
+
+@dataclass(frozen=True, eq=False)
+class Spline:
+    """A clamped B-spline curve in 3D.
+
+    Parameters
+    ----------
+    knots : ndarray, shape (n + degree + 1,)
+        Non-decreasing, clamped, on [0, 1].
+    control_points : ndarray, shape (n, 3)
+        Control points, m.
+    degree : int
+        Polynomial degree (3 for the cubic splines of the paper, 1 for a polyline).
+    """
+
+    knots: np.ndarray
+    control_points: np.ndarray
+    degree: int = 3
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "knots", np.asarray(self.knots, dtype=float))
+        object.__setattr__(self, "control_points", np.asarray(self.control_points, dtype=float))
+        n = len(self.control_points)
+        if len(self.knots) != n + self.degree + 1:
+            raise ValueError(
+                f"{len(self.knots)} knots for {n} control points of degree {self.degree}; "
+                f"expected {n + self.degree + 1}"
+            )
+
+    @property
+    def interior_knots(self) -> np.ndarray:
+        """The knots strictly inside the clamped ends, shape ``(n - degree - 1,)``."""
+        k = self.degree
+        return self.knots[k + 1 : len(self.knots) - k - 1]
+
+    def __call__(self, u: np.ndarray, nu: int = 0) -> np.ndarray:
+        """Evaluate the ``nu``-th derivative at parameters ``u`` (shape ``(N,)``) -> ``(N, 3)``."""
+        u = np.atleast_1d(np.asarray(u, dtype=float))
+        if nu > self.degree:
+            return np.zeros((len(u), 3))
+        return basis_matrices(self.knots, u, self.degree, nu)[nu] @ self.control_points
+
+    def to_scipy(self) -> BSpline:
+        """The same curve as a :class:`scipy.interpolate.BSpline`."""
+        return BSpline(self.knots, self.control_points, self.degree)
+
+
+def clamp(interior: np.ndarray, degree: int = 3) -> np.ndarray:
+    """Full clamped knot vector(s) from interior knots: ``(..., q) -> (..., q + 2 degree + 2)``."""
+    interior = np.asarray(interior, dtype=float)
+    shape = interior.shape[:-1] + (degree + 1,)
+    return np.concatenate([np.zeros(shape), interior, np.ones(shape)], axis=-1)
+
+
+def _spans(knots: np.ndarray, u: np.ndarray, degree: int) -> np.ndarray:
+    """Index ``s`` with ``knots[s] <= u < knots[s+1]`` (last span closed), ``(P, N)``.
+
+    ``knots`` is ``(P, m)``, ``u`` is ``(N,)`` or ``(P, N)``.
+    """
+    P, m = knots.shape
+    n = m - degree - 1
+    # One searchsorted for all rows: shift row p's knots and parameters by 2p (all lie in [0, 1]).
+    shift = 2.0 * np.arange(P)[:, None]
+    s = np.searchsorted((knots + shift).ravel(), (u + shift).ravel(), side="right")
+    s = s.reshape(P, -1) - 1 - m * np.arange(P)[:, None]
+    return np.clip(s, degree, n - 1)
+
+
+def basis_matrices(
+    knots: np.ndarray, u: np.ndarray, degree: int = 3, max_derivative: int = 0
+) -> list[np.ndarray]:
+    """Dense basis matrices and their derivatives, for one or many knot vectors.
+
+    Parameters
+    ----------
+    knots : ndarray, shape (m,) or (P, m)
+        Clamped knot vector(s) with strictly increasing interior knots.
+    u : ndarray, shape (N,) or (P, N)
+        Parameters in [0, 1], shared by all knot vectors or one row each.
+    degree : int
+    max_derivative : int
+        Highest derivative wanted (0 to ``degree``).
+
+    Returns
+    -------
+    list of ndarray
+        ``[B_0, ..., B_max_derivative]``, each ``(N, n)`` (or ``(P, N, n)`` for batched
+        knots), with ``n = m - degree - 1``, such that ``C^(d)(u) = B_d @ control_points``.
+    """
+    knots = np.asarray(knots, dtype=float)
+    u = np.asarray(u, dtype=float)
+    single = knots.ndim == 1
+    t = knots[None] if single else knots
+    P, m = t.shape
+    u = np.broadcast_to(u, (P, u.shape[-1]))
+    N = u.shape[1]
+    k = degree
+    s = _spans(t, u, k)
+    # Knot gathers t[s + j] for j = 1-k .. k, shared by the values and every derivative.
+    base = s + m * np.arange(P)[:, None]
+    flat_t = t.ravel()
+    tk = {j: flat_t[np.clip(base + j, 0, P * m - 1)] for j in range(1 - k, k + 1)}
+    left = [None] + [u - tk[1 - j] for j in range(1, k + 1)]
+    right = [None] + [tk[j] - u for j in range(1, k + 1)]
+    vals = [np.ones((P, N))]
+    levels = [vals]
+    for j in range(1, k + 1):
+        new = []
+        saved = np.zeros((P, N))
+        for r in range(j):
+            temp = vals[r] / (right[r + 1] + left[j - r])
+            new.append(saved + right[r + 1] * temp)
+            saved = left[j - r] * temp
+        new.append(saved)
+        vals = new
+        levels.append(vals)
+    # Local derivatives: D^d N_{i,p} = p (D^{d-1} N_{i,p-1} / (t_{i+p} - t_i)
+    #                                    - D^{d-1} N_{i+1,p-1} / (t_{i+p+1} - t_{i+1})),
+    # where at level p the local index r stands for i = s - p + r.
+    memo: dict[tuple[int, int], list[np.ndarray]] = {}
+
+    def ders(p: int, d: int) -> list[np.ndarray]:
+        if d == 0:
+            return levels[p]
+        if (p, d) not in memo:
+            low = ders(p - 1, d - 1)
+            out = []
+            for r in range(p + 1):
+                acc = np.zeros((P, N))
+                if r >= 1:  # N_{i,p-1}, support [t_{s-p+r}, t_{s+r}]
+                    den = tk[r] - tk[r - p]
+                    acc += p * np.divide(low[r - 1], den, out=np.zeros((P, N)), where=den > 0)
+                if r <= p - 1:  # N_{i+1,p-1}, support [t_{s-p+r+1}, t_{s+r+1}]
+                    den = tk[r + 1] - tk[r - p + 1]
+                    acc -= p * np.divide(low[r], den, out=np.zeros((P, N)), where=den > 0)
+                out.append(acc)
+            memo[(p, d)] = out
+        return memo[(p, d)]
+
+    n = m - k - 1
+    flat = ((np.arange(P)[:, None] * N + np.arange(N)[None, :]) * n + (s - k)).ravel()
+    mats = []
+    for d in range(max_derivative + 1):
+        out = np.zeros(P * N * n)
+        for r, v in enumerate(ders(k, d)):
+            out[flat + r] = v.ravel()
+        mats.append(out.reshape(P, N, n))
+    return [b[0] for b in mats] if single else mats
+
+
+def evaluate_batch(
+    knots: np.ndarray,
+    control_points: np.ndarray,
+    u: np.ndarray,
+    degree: int = 3,
+    max_derivative: int = 2,
+) -> list[np.ndarray]:
+    """Curve points and derivatives for one spline or a batch of splines.
+
+    Parameters
+    ----------
+    knots : ndarray, shape (m,) or (P, m)
+    control_points : ndarray, shape (n, 3) or (P, n, 3)
+    u : ndarray, shape (S,)
+        Parameters in [0, 1], shared by the batch.
+    degree : int
+    max_derivative : int
+        Highest derivative wanted (at most ``degree``).
+
+    Returns
+    -------
+    list of ndarray
+        ``[C, C', ..., C^(max_derivative)]`` at ``u``, each ``(S, 3)`` or ``(P, S, 3)``.
+
+    Notes
+    -----
+    One spline is evaluated by :class:`scipy.interpolate.BSpline` (compiled, and the oracle).
+    A batch is converted to piecewise-polynomial form per span, ``C(u) = sum_j a_j (u - t_s)^j``
+    with ``a_j = C^(j)(t_s) / j!`` from :func:`basis_matrices` at the span starts only, and then
+    evaluated by Horner's rule, so the basis recursion runs on ``P * n_spans`` points instead
+    of ``P * S``.
+    """
+    knots = np.asarray(knots, dtype=float)
+    c = np.asarray(control_points, dtype=float)
+    u = np.asarray(u, dtype=float)
+    k = degree
+    if knots.ndim == 1:
+        spl = BSpline(knots, c, k)
+        return [spl(u, nu=d) for d in range(max_derivative + 1)]
+    P, m = knots.shape
+    n = m - k - 1
+    starts = knots[:, k:n]  # (P, n - k) span starts
+    mats = basis_matrices(knots, starts, k, k)
+    fact = [1.0, 1.0, 2.0, 6.0, 24.0, 120.0]
+    # Coefficients as (k+1, 3, P * spans): components first, so every array below has a long
+    # contiguous last axis (numpy is slow on a trailing axis of length 3).
+    coef = np.stack([np.moveaxis(mats[j] @ c, -1, 0).reshape(3, -1) / fact[j] for j in range(k + 1)])
+    # Span number of each shared sample: how many interior knots are <= u, by counting where
+    # each row's knots fall among the sorted samples (P * q look-ups instead of P * S).
+    S = len(u)
+    order = np.argsort(u, kind="stable")
+    pos = np.searchsorted(u[order], knots[:, k + 1 : n], side="left")  # (P, q)
+    hits = np.bincount((pos + (S + 1) * np.arange(P)[:, None]).ravel(), minlength=P * (S + 1))
+    span = np.empty((P, S), dtype=np.intp)
+    span[:, order] = np.cumsum(hits.reshape(P, S + 1), axis=1)[:, :S]
+    flat = (span + (n - k) * np.arange(P)[:, None]).ravel()  # (P * S,)
+    tau = np.broadcast_to(u, (P, S)).ravel() - starts.ravel()[flat]
+    a = np.take(coef, flat, axis=2)  # (k+1, 3, P * S)
+    out = []
+    for d in range(max_derivative + 1):
+        # Horner on the d-th derivative of sum_j a_j tau^j.
+        acc = a[k] * (fact[k] / fact[k - d])
+        for j in range(k - 1, d - 1, -1):
+            acc = acc * tau + a[j] * (fact[j] / fact[j - d])
+        out.append(np.moveaxis(acc.reshape(3, P, S), 0, -1))
+    return out
+
+
+def parameterize(points: np.ndarray, method: str = "chord") -> np.ndarray:
+    """Parameters ``u`` in [0, 1] for waypoints, shape ``(W, 3) -> (W,)``.
+
+    ``"chord"`` (cumulative chord length), ``"centripetal"`` (square root of chord lengths,
+    Lee 1989) or ``"uniform"``.
+    """
+    points = np.asarray(points, dtype=float)
+    W = len(points)
+    if method == "uniform":
+        return np.linspace(0.0, 1.0, W)
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    if method == "centripetal":
+        seg = np.sqrt(seg)
+    elif method != "chord":
+        raise ValueError(f"unknown parameterization {method!r}; use chord, centripetal, uniform")
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    if cum[-1] <= 0:
+        return np.linspace(0.0, 1.0, W)
+    return cum / cum[-1]
+
+
+def min_knot_gap(n_interior: int, fraction: float = 0.1) -> float:
+    """Smallest allowed knot span: ``fraction`` of the uniform span ``1 / (n_interior + 1)``."""
+    return fraction / (n_interior + 1)
+
+
+def repair_knots(interior: np.ndarray, min_gap: float) -> np.ndarray:
+    """Sort interior knots and enforce a minimum spacing, inside (0, 1).
+
+    Parameters
+    ----------
+    interior : ndarray, shape (..., q)
+        Candidate interior knots, any order, any values (clipped).
+    min_gap : float
+        Minimum distance between consecutive knots and to 0 and 1; must be < 1 / (q + 1).
+
+    Returns
+    -------
+    ndarray, shape (..., q)
+        Strictly increasing knots with every gap (including to 0 and 1) >= ``min_gap``.
+        Already-valid vectors are returned unchanged.
+    """
+    x = np.sort(np.asarray(interior, dtype=float), axis=-1)
+    q = x.shape[-1]
+    if q == 0:
+        return x
+    if min_gap * (q + 1) >= 1.0:
+        raise ValueError(f"min_gap {min_gap} too large for {q} interior knots")
+    # Shift out the required gaps, make monotone and clip, then shift back.
+    offs = min_gap * np.arange(1, q + 1)
+    w = np.maximum.accumulate(np.nan_to_num(x, nan=0.5) - offs, axis=-1)
+    w = np.clip(w, 0.0, 1.0 - (q + 1) * min_gap)
+    return w + offs
+
+
+def uniform_knots(n_control: int, degree: int = 3) -> np.ndarray:
+    """Interior knots equally spaced on [0, 1], shape ``(n_control - degree - 1,)``."""
+    q = n_control - degree - 1
+    return np.linspace(0.0, 1.0, q + 2)[1:-1]
+
+
+def chord_knots(params: np.ndarray, n_control: int, degree: int = 3) -> np.ndarray:
+    """Interior knots by parameter averaging for least squares (Piegl & Tiller, eq. 9.69).
+
+    With ``W`` data parameters ``params`` and ``n`` control points, ``d = W / (n - k)`` and
+    ``u_j = (1 - a) params[i-1] + a params[i]`` with ``i = floor(j d)``, ``a = j d - i``, so each
+    knot span holds about the same number of data points and knots follow the chord lengths.
+
+    Returns
+    -------
+    ndarray, shape (n_control - degree - 1,)
+    """
+    params = np.asarray(params, dtype=float)
+    W = len(params)
+    q = n_control - degree - 1
+    j = np.arange(1, q + 1)
+    pos = j * W / (n_control - degree)
+    # Fractional index into the parameters; the interpolation is eq. 9.69 and also covers
+    # W <= n (fewer points than control points), where eq. 9.69 would index out of range.
+    knots = np.interp(pos - 1.0, np.arange(W), params)
+    return repair_knots(knots, min_knot_gap(q, 0.01))
+
+
+def fit_control_points(
+    knots: np.ndarray,
+    params: np.ndarray,
+    points: np.ndarray,
+    degree: int = 3,
+    *,
+    pin_ends: bool = True,
+    regularization: float = DEFAULT_REGULARIZATION,
+    basis: np.ndarray | None = None,
+) -> np.ndarray:
+    """Least-squares control points, ends pinned exactly to the first and last point.
+
+    Minimises ``sum_i |C(params_i) - points_i|^2 + lam * |D2 c|^2`` over the control points,
+    where ``D2`` is the second difference of the control polygon and
+    ``lam = regularization * mean(diag(B^T B))``. With ``pin_ends`` the first and last control
+    points are fixed to ``points[0]`` and ``points[-1]`` (a clamped spline passes through them)
+    and only the interior ones are solved for: a constrained solve, not a heavy weight.
+
+    Parameters
+    ----------
+    knots : ndarray, shape (m,) or (P, m)
+    params : ndarray, shape (W,)
+    points : ndarray, shape (W, 3)
+    degree : int
+    pin_ends : bool
+    regularization : float
+        0 gives the plain least-squares fit (``make_lsq_spline`` when ``pin_ends=False``).
+    basis : ndarray, optional
+        Precomputed ``basis_matrices(knots, params, degree)[0]``.
+
+    Returns
+    -------
+    ndarray, shape (n, 3) or (P, n, 3)
+    """
+    B = basis_matrices(knots, params, degree)[0] if basis is None else basis
+    single = B.ndim == 2
+    if single:
+        B = B[None]
+    P, W, n = B.shape
+    y = np.asarray(points, dtype=float)
+    D2 = np.zeros((max(n - 2, 0), n))
+    idx = np.arange(n - 2)
+    D2[idx, idx], D2[idx, idx + 1], D2[idx, idx + 2] = 1.0, -2.0, 1.0
+    BtB = np.einsum("pwi,pwj->pij", B, B)
+    lam = regularization * np.einsum("pii->p", BtB)[:, None, None] / n
+    A = BtB + lam * (D2.T @ D2)
+    rhs = np.einsum("pwi,wd->pid", B, y)
+    if not pin_ends:
+        c = np.linalg.solve(A, rhs)
+    else:
+        ends = np.stack([y[0], y[-1]])  # (2, 3)
+        inner = slice(1, n - 1)
+        # Move the known end columns to the right-hand side.
+        rhs_in = rhs[:, inner] - A[:, inner][:, :, [0, n - 1]] @ ends
+        c_in = np.linalg.solve(A[:, inner, inner], rhs_in)
+        c = np.concatenate(
+            [np.broadcast_to(ends[0], (P, 1, 3)), c_in, np.broadcast_to(ends[1], (P, 1, 3))],
+            axis=1,
+        )
+    return c[0] if single else c

@@ -1,0 +1,115 @@
+"""Configuration: UAV limits, cost weights, cost and spline settings, mission presets.
+
+All are frozen dataclasses with documented defaults; ``dataclasses.replace`` makes variants.
+The defaults describe a small multirotor flying the paper's 2000 x 2000 x 500 m airspace.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+__all__ = ["PRESETS", "CostConfig", "CostWeights", "SplineConfig", "UavLimits", "preset"]
+
+
+@dataclass(frozen=True)
+class UavLimits:
+    """Flight envelope of the UAV.
+
+    Parameters
+    ----------
+    v_cruise_mps : float
+        Cruise speed, m/s. The curve is flown in time ``T = L / v_cruise`` with ``t = u T``.
+    v_max_mps : float
+        Speed limit, m/s.
+    a_max_mps2 : float
+        Acceleration limit, m/s^2.
+    kappa_max_per_m : float
+        Curvature limit, 1/m (inverse of the tightest turn radius, 20 m).
+    """
+
+    v_cruise_mps: float = 10.0
+    v_max_mps: float = 15.0
+    a_max_mps2: float = 5.0
+    kappa_max_per_m: float = 0.05
+
+
+@dataclass(frozen=True)
+class CostWeights:
+    """Weights ``w`` of the normalised terms of J (paper eq. 4 plus clearance).
+
+    Each term is scaled to be O(1) for a chord-length fit of a paper-like scenario, so the
+    weights compare like with like. ``obstacle`` is large: a collision must dominate.
+    """
+
+    data: float = 1.0
+    curvature: float = 1.0
+    dynamics: float = 1.0
+    length: float = 1.0
+    knots: float = 0.1
+    obstacle: float = 10.0
+
+
+@dataclass(frozen=True)
+class CostConfig:
+    """Everything that defines the cost J besides the scenario.
+
+    Parameters
+    ----------
+    weights : CostWeights
+    limits : UavLimits
+    n_samples : int
+        Parameter samples (uniform in u, trapezoidal weights) used by J. Metrics use a denser
+        grid (see :mod:`uav_spline_env.metrics`).
+    data_scale_m : float
+        Deviation that costs 1 in the data term (RMS distance to the raw waypoints), m.
+    curvature_scale_per_m : float
+        Curvature ``kappa_ref`` in the curvature term ``int kappa^2 ds / (kappa_ref^2 L_raw)``.
+    clearance_margin_m : float
+        Width of the clearance band beyond the buffer where the obstacle penalty starts, m.
+    """
+
+    weights: CostWeights = field(default_factory=CostWeights)
+    limits: UavLimits = field(default_factory=UavLimits)
+    n_samples: int = 256
+    data_scale_m: float = 10.0
+    curvature_scale_per_m: float = 0.003
+    clearance_margin_m: float = 10.0
+
+
+@dataclass(frozen=True)
+class SplineConfig:
+    """How splines are built for a problem.
+
+    Parameters
+    ----------
+    degree : int
+        Spline degree (3: cubic, as in the paper).
+    n_control : int
+        Number of control points ``n``; there are ``n - degree - 1`` interior knots.
+    parameterization : str
+        Waypoint parameters: ``"chord"``, ``"centripetal"`` or ``"uniform"``.
+    min_gap_fraction : float
+        Knot repair keeps every knot span >= this fraction of the uniform span.
+    """
+
+    degree: int = 3
+    n_control: int = 14
+    parameterization: str = "chord"
+    min_gap_fraction: float = 0.1
+
+
+#: Mission presets after the paper's section 2.4.
+PRESETS: dict[str, CostConfig] = {
+    "default": CostConfig(),
+    # Sensor stability: stay on the planned route and turn gently.
+    "surveillance": CostConfig(weights=CostWeights(data=3.0, curvature=3.0)),
+    # Time-critical: shortest path, smoothness and dynamics still enforced.
+    "search_and_rescue": CostConfig(weights=CostWeights(data=0.5, length=5.0)),
+}
+
+
+def preset(name: str, **overrides: object) -> CostConfig:
+    """A named :data:`PRESETS` entry, optionally with fields replaced."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown cost preset {name!r}; choose from {sorted(PRESETS)}")
+    return replace(PRESETS[name], **overrides)

@@ -1,0 +1,321 @@
+r"""The cost J of a spline (paper eq. 4, plus obstacle clearance and the airspace).
+
+.. math::
+
+    J = w_d J_{data} + w_c J_{curv} + w_y J_{dyn} + w_l J_{len} + w_k J_{knots} + w_o J_{obs}
+
+Each term is normalised to be O(1) for a chord-length fit of a paper-like scenario. With the
+curve ``C(u)`` sampled at ``S`` uniform parameters (trapezoidal weights ``w_s``, summing to 1),
+``ds_s = w_s |C'(u_s)|`` the arc-length element, ``L = sum ds_s`` and ``L_raw`` the length of
+the raw polyline:
+
+* ``data``      ``mean_i |C(u_i) - p_i|^2 / sigma^2``: squared distance of each raw waypoint
+  ``p_i`` to the curve at its own parameter ``u_i`` (an upper bound on the closest-point
+  distance), ``sigma = data_scale_m``.
+* ``curvature`` ``int kappa^2 ds / (kappa_ref^2 L_raw)`` with
+  ``kappa = |C' x C''| / |C'|^3``.
+* ``dynamics``  ``(1/L) int [relu(v/v_max - 1)^2 + relu(a/a_max - 1)^2
+  + relu(kappa/kappa_max - 1)^2] ds``: the curve flown with ``t = u T``, ``T = L / v_cruise``,
+  so ``v = |C'| / T`` and ``a = |C''| / T^2``.
+* ``length``    ``L / L_raw``.
+* ``knots``     ``mean_j log(h_j / mean h)^2`` over the knot spans ``h_j`` (0 for uniform knots;
+  penalises clusters and holes alike).
+* ``obstacle``  ``int (x^2 + x^4) ds / m + int (y^2 + y^4) ds / m`` with
+  ``x = relu(b + m - d) / m`` (``d`` the exact clearance, ``b`` the buffer, ``m`` the margin)
+  and ``y = relu(-d_bounds) / m`` (distance outside the airspace): zero beyond ``b + m``,
+  quadratic in the margin band and quartic (steep) once inside the buffer.
+
+A degree-1 spline (the raw polyline) has no second derivative: its curvature is the discrete
+Menger curvature at the vertices, each vertex standing for half of its two segments, flown at
+cruise speed with ``a = v_cruise^2 kappa``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from uav_spline_env.bspline import Spline, basis_matrices, evaluate_batch
+
+if TYPE_CHECKING:
+    from uav_spline_env.problem import Problem
+
+__all__ = ["TERMS", "CostResult", "cost", "cost_and_gradient", "menger_curvature"]
+
+#: Names of the terms of J, in the order of the solution file.
+TERMS = ("data", "curvature", "dynamics", "length", "knots", "obstacle")
+
+
+@dataclass(frozen=True)
+class CostResult:
+    """J and its terms for a batch of ``P`` splines.
+
+    Attributes
+    ----------
+    total : ndarray, shape (P,)
+        Weighted sum.
+    terms : dict of str to ndarray, shape (P,)
+        The unweighted normalised terms, keyed by :data:`TERMS`.
+    """
+
+    total: np.ndarray
+    terms: dict[str, np.ndarray]
+
+
+def menger_curvature(points: np.ndarray) -> np.ndarray:
+    """Discrete curvature ``4 area / (|a| |b| |c|)`` at the interior vertices of a polyline.
+
+    Parameters
+    ----------
+    points : ndarray, shape (W, 3)
+
+    Returns
+    -------
+    ndarray, shape (W,)
+        1/m; 0 at the two end points and at repeated points.
+    """
+    p = np.asarray(points, dtype=float)
+    k = np.zeros(len(p))
+    if len(p) < 3:
+        return k
+    a = p[1:-1] - p[:-2]
+    b = p[2:] - p[1:-1]
+    c = p[2:] - p[:-2]
+    cross = np.linalg.norm(np.cross(a, b), axis=1)
+    den = np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1) * np.linalg.norm(c, axis=1)
+    k[1:-1] = np.divide(2.0 * cross, den, out=np.zeros_like(den), where=den > 1e-12)
+    return k
+
+
+def _knot_term(knots: np.ndarray, degree: int) -> np.ndarray:
+    n = knots.shape[-1] - degree - 1
+    h = np.diff(knots[..., degree : n + 1], axis=-1)
+    h = np.maximum(h, 1e-12)
+    r = np.log(h / h.mean(axis=-1, keepdims=True))
+    return (r * r).mean(axis=-1)
+
+
+def _penalty(x: np.ndarray) -> np.ndarray:
+    return x * x * (1.0 + x * x)
+
+
+def _terms_from_samples(
+    problem: Problem,
+    points: np.ndarray,
+    ds: np.ndarray,
+    kappa: np.ndarray,
+    vel: np.ndarray,
+    acc: np.ndarray,
+    at_waypoints: np.ndarray,
+    knots: np.ndarray,
+    degree: int,
+) -> CostResult:
+    """The term formulas, shared by cubic batches and polylines. Arrays are ``(P, S, ...)``."""
+    cfg = problem.cost_config
+    lim = cfg.limits
+    w = cfg.weights
+    m = cfg.clearance_margin_m
+    L = ds.sum(axis=-1)
+    dev = at_waypoints - problem.waypoints
+    data = (dev * dev).sum(axis=-1).mean(axis=-1) / cfg.data_scale_m**2
+    curvature = (kappa * kappa * ds).sum(axis=-1) / (
+        cfg.curvature_scale_per_m**2 * problem.raw_length_m
+    )
+    viol = (
+        np.maximum(vel / lim.v_max_mps - 1.0, 0.0) ** 2
+        + np.maximum(acc / lim.a_max_mps2 - 1.0, 0.0) ** 2
+        + np.maximum(kappa / lim.kappa_max_per_m - 1.0, 0.0) ** 2
+    )
+    dynamics = (viol * ds).sum(axis=-1) / np.maximum(L, 1e-9)
+    length = L / problem.raw_length_m
+    knot = np.broadcast_to(_knot_term(knots, degree), L.shape)
+    clearance = problem.band.distance(points)
+    x = np.maximum(problem.scenario.buffer + m - clearance, 0.0) / m
+    y = np.maximum(-problem.scenario.bounds_distance(points), 0.0) / m
+    obstacle = ((_penalty(x) + _penalty(y)) * ds).sum(axis=-1) / m
+    terms = {
+        "data": data,
+        "curvature": curvature,
+        "dynamics": dynamics,
+        "length": length,
+        "knots": np.array(knot, dtype=float),
+        "obstacle": obstacle,
+    }
+    total = sum(getattr(w, name) * terms[name] for name in TERMS)
+    return CostResult(total=np.asarray(total, dtype=float), terms=terms)
+
+
+def cost(problem: Problem, knots: np.ndarray, control_points: np.ndarray, degree: int = 3) -> CostResult:
+    """J for one spline or a batch, in one vectorised pass.
+
+    Parameters
+    ----------
+    problem : Problem
+        Waypoints, scenario and :class:`~uav_spline_env.config.CostConfig`.
+    knots : ndarray, shape (m,) or (P, m)
+    control_points : ndarray, shape (n, 3) or (P, n, 3)
+    degree : int
+
+    Returns
+    -------
+    CostResult
+        ``total`` and ``terms`` of shape ``(P,)`` (``(1,)`` for a single spline).
+    """
+    knots = np.asarray(knots, dtype=float)
+    c = np.asarray(control_points, dtype=float)
+    if degree == 1:
+        return _polyline_cost(problem, np.atleast_2d(knots), c.reshape((-1,) + c.shape[-2:]))
+    X, V, A = evaluate_batch(knots, c, problem.sample_params, degree, 2)
+    at_wp = evaluate_batch(knots, c, problem.params, degree, 0)[0]
+    if knots.ndim == 1:
+        knots, X, V, A, at_wp = knots[None], X[None], V[None], A[None], at_wp[None]
+    sp = np.sqrt((V * V).sum(axis=-1))
+    ds = problem.sample_weights * sp
+    L = ds.sum(axis=-1, keepdims=True)
+    VA = (V * A).sum(axis=-1)
+    AA = (A * A).sum(axis=-1)
+    h = np.maximum(sp * sp * AA - VA * VA, 0.0)
+    kappa = np.sqrt(h) / np.maximum(sp, 1e-9) ** 3
+    T = L / problem.cost_config.limits.v_cruise_mps
+    vel = sp / T
+    acc = np.sqrt(AA) / (T * T)
+    return _terms_from_samples(problem, X, ds, kappa, vel, acc, at_wp, knots, degree)
+
+
+def _polyline_cost(problem: Problem, knots: np.ndarray, c: np.ndarray) -> CostResult:
+    seg = np.linalg.norm(np.diff(c, axis=1), axis=-1)  # (P, n-1)
+    ds = np.zeros(c.shape[:2])
+    ds[:, :-1] += 0.5 * seg
+    ds[:, 1:] += 0.5 * seg
+    kappa = np.stack([menger_curvature(ci) for ci in c])
+    v = problem.cost_config.limits.v_cruise_mps
+    vel = np.full_like(ds, v)
+    acc = v * v * kappa
+    at_wp = np.stack(
+        [Spline(kn, ci, 1)(problem.params) for kn, ci in zip(knots, c, strict=True)]
+    )
+    return _terms_from_samples(problem, c, ds, kappa, vel, acc, at_wp, knots, 1)
+
+
+def cost_and_gradient(
+    problem: Problem, knots: np.ndarray, control_points: np.ndarray, mats: list[np.ndarray]
+) -> tuple[float, np.ndarray]:
+    """J of one cubic spline and its exact gradient with respect to the control points.
+
+    Parameters
+    ----------
+    problem : Problem
+    knots : ndarray, shape (m,)
+    control_points : ndarray, shape (n, 3)
+    mats : list of ndarray
+        ``[B_0, B_1, B_2]`` at ``problem.sample_params`` and ``B_w`` at ``problem.params``
+        (from :meth:`Problem.gradient_bases`), fixed while the knots are fixed.
+
+    Returns
+    -------
+    J : float
+        Equal to ``cost(problem, knots, control_points).total[0]``.
+    grad : ndarray, shape (n, 3)
+        ``dJ / dc``, including the rows of the end points (callers that pin them ignore those).
+    """
+    cfg = problem.cost_config
+    lim = cfg.limits
+    w = cfg.weights
+    m = cfg.clearance_margin_m
+    b = problem.scenario.buffer
+    Lr = problem.raw_length_m
+    B0, B1, B2, Bw = mats
+    c = np.asarray(control_points, dtype=float)
+    X, V, A, Xw = B0 @ c, B1 @ c, B2 @ c, Bw @ c
+    ws = problem.sample_weights
+    sp = np.maximum(np.linalg.norm(V, axis=1), 1e-9)
+    ds = ws * sp
+    L = ds.sum()
+    VA = (V * A).sum(axis=1)
+    AA = (A * A).sum(axis=1)
+    an = np.maximum(np.sqrt(AA), 1e-12)
+    h = np.maximum(sp * sp * AA - VA * VA, 0.0)
+    rh = np.sqrt(h)
+    kappa = rh / sp**3
+    dh_dV = 2.0 * AA[:, None] * V - 2.0 * VA[:, None] * A
+    dh_dA = 2.0 * (sp * sp)[:, None] * A - 2.0 * VA[:, None] * V
+    safe = rh > 1e-12
+    inv = np.where(safe, 1.0 / np.where(safe, 2.0 * rh * sp**3, 1.0), 0.0)
+    dk_dV = dh_dV * inv[:, None] - 3.0 * (kappa / sp**2)[:, None] * V
+    dk_dA = dh_dA * inv[:, None]
+    unit_V = V / sp[:, None]
+
+    gX = np.zeros_like(X)
+    gV = np.zeros_like(V)
+    gA = np.zeros_like(A)
+    gL = 0.0
+    # data
+    dev = Xw - problem.waypoints
+    data = (dev * dev).sum() / len(dev) / cfg.data_scale_m**2
+    gXw = w.data * 2.0 * dev / (len(dev) * cfg.data_scale_m**2)
+    # curvature: sum ws h / sp^5 / (kr^2 Lr)
+    cs = 1.0 / (cfg.curvature_scale_per_m**2 * Lr)
+    curvature = cs * (ws * h / sp**5).sum()
+    gV += w.curvature * cs * (ws / sp**5)[:, None] * (dh_dV - 5.0 * (h / sp**2)[:, None] * V)
+    gA += w.curvature * cs * (ws / sp**5)[:, None] * dh_dA
+    # length
+    length = L / Lr
+    gL += w.length / Lr
+    # dynamics
+    vc = lim.v_cruise_mps
+    vel = sp * vc / L
+    acc = an * vc * vc / (L * L)
+    r1 = np.maximum(vel / lim.v_max_mps - 1.0, 0.0)
+    r2 = np.maximum(acc / lim.a_max_mps2 - 1.0, 0.0)
+    r3 = np.maximum(kappa / lim.kappa_max_per_m - 1.0, 0.0)
+    f = r1 * r1 + r2 * r2 + r3 * r3
+    e = ds / L
+    dynamics = (e * f).sum()
+    wd = w.dynamics
+    gV += wd * ((ws * f / L) + e * 2.0 * r1 * vc / (L * lim.v_max_mps))[:, None] * unit_V
+    gV += wd * (e * 2.0 * r3 / lim.kappa_max_per_m)[:, None] * dk_dV
+    gA += wd * (e * 2.0 * r2 * vc * vc / (L * L * lim.a_max_mps2) / an)[:, None] * A
+    gA += wd * (e * 2.0 * r3 / lim.kappa_max_per_m)[:, None] * dk_dA
+    gL += wd * (
+        -dynamics / L
+        + (e * (2.0 * r1 * (-vel / L) / lim.v_max_mps + 2.0 * r2 * (-2.0 * acc / L) / lim.a_max_mps2)).sum()
+    )
+    # obstacle and airspace
+    d, grad_d = problem.scenario.field.signed_distance_and_gradient(X)
+    x = np.maximum(b + m - d, 0.0) / m
+    lo, hi = problem.scenario.bounds_array.T
+    gap = np.concatenate([X - lo, hi - X], axis=1)  # (S, 6)
+    j = gap.argmin(axis=1)
+    db = gap[np.arange(len(X)), j]
+    grad_db = np.zeros_like(X)
+    grad_db[np.arange(len(X)), j % 3] = np.where(j < 3, 1.0, -1.0)
+    y = np.maximum(-db, 0.0) / m
+    pen = _penalty(x) + _penalty(y)
+    obstacle = (pen * ds).sum() / m
+    dpen_x = (2.0 * x + 4.0 * x**3) * (-1.0 / m)  # d pen / d d
+    dpen_y = (2.0 * y + 4.0 * y**3) * (-1.0 / m)  # d pen / d db
+    wo = w.obstacle
+    gX += wo * (ds / m)[:, None] * (dpen_x[:, None] * grad_d + dpen_y[:, None] * grad_db)
+    gV += wo * (ws * pen / m)[:, None] * unit_V
+    # L depends on V through ds
+    gV += gL * ws[:, None] * unit_V
+    knots_term = float(_knot_term(np.asarray(knots, dtype=float), 3))
+    total = (
+        w.data * data
+        + w.curvature * curvature
+        + w.dynamics * dynamics
+        + w.length * length
+        + w.knots * knots_term
+        + wo * obstacle
+    )
+    grad = B0.T @ gX + B1.T @ gV + B2.T @ gA + Bw.T @ gXw
+    return float(total), grad
+
+
+def gradient_bases(problem: Problem, knots: np.ndarray, degree: int = 3) -> list[np.ndarray]:
+    """``[B_0, B_1, B_2, B_w]`` for :func:`cost_and_gradient` with fixed ``knots``."""
+    B0, B1, B2 = basis_matrices(knots, problem.sample_params, degree, 2)
+    Bw = basis_matrices(knots, problem.params, degree, 0)[0]
+    return [B0, B1, B2, Bw]

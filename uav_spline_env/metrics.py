@@ -1,0 +1,123 @@
+"""The paper's metrics plus safety, measured on a dense sampling of the curve.
+
+Definitions (DESIGN.md): path length ``L`` (sum of segment lengths of the densely sampled
+curve), max curvature (``|C' x C''| / |C'|^3`` on the samples; Menger curvature at the vertices
+of a polyline), straightness ratio ``L / |goal - start|``, min clearance (least exact signed
+distance to any obstacle, refined between samples with a bounded scalar search),
+``collision_free = min_clearance >= buffer``, and max speed / acceleration when the curve is flown
+with ``t = u T``, ``T = L / v_cruise``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from uav_spline_env.bspline import Spline, evaluate_batch
+from uav_spline_env.config import UavLimits
+from uav_spline_env.cost import menger_curvature
+from uav_spline_env.world import Scenario
+
+__all__ = ["METRIC_SAMPLES", "Metrics", "compute_metrics"]
+
+#: Uniform parameter samples for the metrics (the knots are added to them). At 8193 a finer
+#: grid changes max curvature by well under 1 % for the splines of this project.
+METRIC_SAMPLES = 8193
+
+#: Sample minima of the clearance refined by a local scalar search.
+_REFINED_MINIMA = 8
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Metrics of one curve (units in the names)."""
+
+    length_m: float
+    max_curvature_per_m: float
+    straightness_ratio: float
+    min_clearance_m: float
+    collision_free: bool
+    max_speed_mps: float
+    max_accel_mps2: float
+    inside_bounds: bool
+
+    def as_dict(self) -> dict[str, float | bool]:
+        return asdict(self)
+
+
+def compute_metrics(scenario: Scenario, spline: Spline, limits: UavLimits) -> Metrics:
+    """Measure a spline against a scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    spline : Spline
+    limits : UavLimits
+        Only ``v_cruise_mps`` is used (the flight time ``T = L / v_cruise``).
+
+    Returns
+    -------
+    Metrics
+    """
+    k = spline.degree
+    u = np.union1d(np.linspace(0.0, 1.0, METRIC_SAMPLES), np.clip(spline.knots, 0.0, 1.0))
+    ders = evaluate_batch(spline.knots, spline.control_points, u, k, min(2, k))
+    X, V = ders[0], ders[1]
+    A = ders[2] if k >= 2 else np.zeros_like(X)
+    length = float(np.linalg.norm(np.diff(X, axis=0), axis=1).sum())
+    direct = float(np.linalg.norm(np.subtract(scenario.goal, scenario.start)))
+    T = length / limits.v_cruise_mps if length > 0 else 1.0
+    if k == 1:
+        verts = spline.control_points
+        kappa = menger_curvature(verts)
+        max_kappa = float(kappa.max(initial=0.0))
+        max_speed = float(np.linalg.norm(V, axis=1).max() / T)
+        # A polyline turns instantly; report the centripetal demand at cruise speed.
+        max_accel = float(limits.v_cruise_mps**2 * max_kappa)
+    else:
+        sp = np.linalg.norm(V, axis=1)
+        cross = np.linalg.norm(np.cross(V, A), axis=1)
+        kappa = np.divide(cross, sp**3, out=np.zeros_like(sp), where=sp > 1e-9)
+        max_kappa = float(kappa.max())
+        max_speed = float(sp.max() / T)
+        max_accel = float(np.linalg.norm(A, axis=1).max() / T**2)
+    clearance = _min_clearance(scenario, spline, u, X)
+    inside = bool(scenario.bounds_distance(X).min() >= -1e-9)
+    return Metrics(
+        length_m=length,
+        max_curvature_per_m=max_kappa,
+        straightness_ratio=length / direct if direct > 0 else float("nan"),
+        min_clearance_m=clearance,
+        collision_free=bool(clearance >= scenario.buffer),
+        max_speed_mps=max_speed,
+        max_accel_mps2=max_accel,
+        inside_bounds=inside,
+    )
+
+
+def _min_clearance(scenario: Scenario, spline: Spline, u: np.ndarray, X: np.ndarray) -> float:
+    """Least clearance along the curve: dense samples, then the lowest minima refined."""
+    if len(scenario.obstacles) == 0:
+        return float("inf")
+    d = scenario.signed_distance(X)
+    best = float(d.min())
+    # Local minima of the sampled clearance (plateaus included), lowest first.
+    left = np.r_[np.inf, d[:-1]]
+    right = np.r_[d[1:], np.inf]
+    cand = np.nonzero((d <= left) & (d <= right))[0]
+    cand = cand[np.argsort(d[cand])][:_REFINED_MINIMA]
+    bs = spline.to_scipy()
+
+    def clearance_at(t: float) -> float:
+        return float(scenario.signed_distance(bs(np.array([t])))[0])
+
+    for i in cand:
+        lo, hi = u[max(i - 1, 0)], u[min(i + 1, len(u) - 1)]
+        if hi <= lo:
+            continue
+        res = minimize_scalar(clearance_at, bounds=(lo, hi), method="bounded",
+                              options={"xatol": 1e-9})
+        best = min(best, float(res.fun))
+    return best

@@ -1,0 +1,159 @@
+"""A `Problem`: one scenario, its raw waypoints and every setting a solver needs.
+
+Built once per scenario and shared by the envs and every solver, so they all fit and score
+splines the same way.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from uav_spline_env.bspline import (
+    Spline,
+    basis_matrices,
+    chord_knots,
+    clamp,
+    fit_control_points,
+    min_knot_gap,
+    parameterize,
+    repair_knots,
+    uniform_knots,
+)
+from uav_spline_env.config import CostConfig, SplineConfig
+from uav_spline_env.cost import CostResult, cost
+from uav_spline_env.world import ClearanceBand, Scenario
+
+__all__ = ["Problem"]
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """Scenario + raw waypoints + spline and cost settings.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    waypoints : ndarray, shape (W, 3)
+        The raw track (planner output or the scenario file's ``waypoints``), m. The first and
+        last rows are the start and goal.
+    spline : SplineConfig
+    cost_config : CostConfig
+
+    Attributes
+    ----------
+    params : ndarray, shape (W,)
+        Waypoint parameters in [0, 1] (``spline.parameterization``).
+    raw_length_m : float
+        Length of the raw polyline, m (normaliser of the length and curvature terms).
+    sample_params, sample_weights : ndarray, shape (S,)
+        Uniform parameters where J samples the curve, and their trapezoidal weights (sum 1).
+    band : ClearanceBand
+        Exact clearance within buffer + margin, used by the obstacle term.
+    """
+
+    scenario: Scenario
+    waypoints: np.ndarray
+    spline: SplineConfig = field(default_factory=SplineConfig)
+    cost_config: CostConfig = field(default_factory=CostConfig)
+
+    def __post_init__(self) -> None:
+        wp = np.array(self.waypoints, dtype=float)
+        if wp.ndim != 2 or wp.shape[1] != 3 or len(wp) < 2:
+            raise ValueError(f"waypoints must be (W >= 2, 3), got {wp.shape}")
+        wp.setflags(write=False)
+        object.__setattr__(self, "waypoints", wp)
+        params = parameterize(wp, self.spline.parameterization)
+        params.setflags(write=False)
+        object.__setattr__(self, "params", params)
+        raw = float(np.linalg.norm(np.diff(wp, axis=0), axis=1).sum())
+        object.__setattr__(self, "raw_length_m", max(raw, 1e-9))
+        S = self.cost_config.n_samples
+        u = np.linspace(0.0, 1.0, S)
+        w = np.full(S, 1.0 / (S - 1))
+        w[[0, -1]] *= 0.5
+        object.__setattr__(self, "sample_params", u)
+        object.__setattr__(self, "sample_weights", w)
+        reach = self.scenario.buffer + self.cost_config.clearance_margin_m
+        band = ClearanceBand(self.scenario.field, self.scenario.bounds_array, reach)
+        object.__setattr__(self, "band", band)
+
+    # --- knots -----------------------------------------------------------------------------
+
+    @property
+    def degree(self) -> int:
+        return self.spline.degree
+
+    @property
+    def n_control(self) -> int:
+        return self.spline.n_control
+
+    @property
+    def n_interior(self) -> int:
+        """Number of interior knots, ``n_control - degree - 1``."""
+        return self.spline.n_control - self.spline.degree - 1
+
+    @property
+    def min_gap(self) -> float:
+        """Minimum knot span kept by :meth:`repair`."""
+        return min_knot_gap(self.n_interior, self.spline.min_gap_fraction)
+
+    def repair(self, interior: np.ndarray) -> np.ndarray:
+        """Sorted interior knots with spans >= :attr:`min_gap`, shape ``(..., q)``."""
+        return repair_knots(interior, self.min_gap)
+
+    def uniform_knots(self) -> np.ndarray:
+        """Uniform interior knots, shape ``(q,)``."""
+        return uniform_knots(self.n_control, self.degree)
+
+    def chord_knots(self) -> np.ndarray:
+        """Chord-length averaged interior knots (the paper's baseline), shape ``(q,)``."""
+        return self.repair(chord_knots(self.params, self.n_control, self.degree))
+
+    def full_knots(self, interior: np.ndarray) -> np.ndarray:
+        """Clamped knot vector(s) from interior knots: ``(..., q) -> (..., q + 2 degree + 2)``."""
+        return clamp(interior, self.degree)
+
+    # --- fitting and scoring ---------------------------------------------------------------
+
+    def fit(self, interior: np.ndarray) -> np.ndarray:
+        """Control points by the pinned least-squares fit, ``(q,) -> (n, 3)`` or
+        ``(P, q) -> (P, n, 3)``. Interior knots must already be repaired."""
+        knots = self.full_knots(interior)
+        B = basis_matrices(knots, self.params, self.degree)[0]
+        return fit_control_points(knots, self.params, self.waypoints, self.degree, basis=B)
+
+    def spline_from_knots(self, interior: np.ndarray) -> Spline:
+        """The pinned least-squares spline for one interior knot vector."""
+        return Spline(self.full_knots(interior), self.fit(interior), self.degree)
+
+    def cost(self, knots: np.ndarray, control_points: np.ndarray) -> CostResult:
+        """J of one spline or a batch (full knot vectors); see :func:`uav_spline_env.cost.cost`."""
+        return cost(self, knots, control_points, self.degree)
+
+    def cost_of_knots(self, interior: np.ndarray) -> tuple[CostResult, np.ndarray]:
+        """Fit and score a batch of interior knot vectors in one call (the GA's fitness).
+
+        Parameters
+        ----------
+        interior : ndarray, shape (P, q)
+            Repaired interior knots.
+
+        Returns
+        -------
+        CostResult
+            ``total`` of shape ``(P,)``.
+        control_points : ndarray, shape (P, n, 3)
+        """
+        interior = np.atleast_2d(interior)
+        c = self.fit(interior)
+        return cost(self, self.full_knots(interior), c, self.degree), c
+
+    def polyline(self) -> Spline:
+        """The raw track as a degree-1 spline through the waypoints (at ``params``)."""
+        # Chord parameters with repeated points removed so the knots stay increasing.
+        keep = np.r_[True, np.diff(self.params) > 0]
+        u = self.params[keep]
+        knots = np.r_[0.0, u, 1.0]
+        return Spline(knots, self.waypoints[keep], 1)

@@ -1,0 +1,353 @@
+"""Obstacle world: vertical cylinders, axis-aligned boxes, the airspace, exact signed distances.
+
+All lengths are metres. A *signed distance* is positive outside an obstacle, zero on its surface
+and negative inside (minus the depth to the nearest surface). Both shapes are convex, so the
+formulas below are exact, not bounds:
+
+* Cylinder with centre ``(cx, cy)``, radius ``r`` and z-range ``[z0, z1]``: with the radial
+  excess ``dr = hypot(x - cx, y - cy) - r`` and the axial excess ``dz = |z - zc| - hz``
+  (``zc``, ``hz`` the mid-height and half-height),
+  ``d = hypot(max(dr, 0), max(dz, 0)) + min(max(dr, dz), 0)``.
+* Box with centre ``c`` and half-extent ``h``: with ``q = |p - c| - h``,
+  ``d = |max(q, 0)| + min(max_i q_i, 0)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Box", "Cylinder", "ObstacleField", "Scenario"]
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """A vertical cylinder (tower, pole, silo).
+
+    Parameters
+    ----------
+    center : tuple of float
+        ``(x, y)`` of the axis, m.
+    radius : float
+        Radius, m, > 0.
+    z : tuple of float
+        ``(z_min, z_max)`` of the cylinder, m, ``z_min < z_max``.
+    """
+
+    center: tuple[float, float]
+    radius: float
+    z: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned box (building, container).
+
+    Parameters
+    ----------
+    min, max : tuple of float
+        Opposite corners ``(x, y, z)``, m, with ``min < max`` on every axis.
+    """
+
+    min: tuple[float, float, float]
+    max: tuple[float, float, float]
+
+
+Obstacle = Cylinder | Box
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One planning problem: airspace, start, goal, safety buffer, obstacles.
+
+    Parameters
+    ----------
+    name : str
+        Identifier used in results and file names.
+    bounds : tuple
+        ``((x0, x1), (y0, y1), (z0, z1))`` of the airspace, m.
+    start, goal : tuple of float
+        ``(x, y, z)``, m.
+    buffer : float
+        Required clearance from every obstacle surface, m (paper: 5).
+    obstacles : tuple of Cylinder or Box
+        The obstacles, in file order (indices in error messages refer to it).
+    waypoints : tuple of tuple of float, optional
+        A raw track ``(x, y, z)`` to smooth; when ``None`` the planner makes one.
+    """
+
+    name: str
+    bounds: tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
+    start: tuple[float, float, float]
+    goal: tuple[float, float, float]
+    buffer: float = 5.0
+    obstacles: tuple[Obstacle, ...] = ()
+    waypoints: tuple[tuple[float, float, float], ...] | None = None
+    _field: ObstacleField = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_field", ObstacleField(self.obstacles))
+
+    @property
+    def field(self) -> ObstacleField:
+        """The vectorised obstacle set (built once)."""
+        return self._field
+
+    @property
+    def bounds_array(self) -> np.ndarray:
+        """Bounds as a ``(3, 2)`` float array, m."""
+        return np.asarray(self.bounds, dtype=float)
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """Least signed distance from each point to any obstacle surface, m; shape ``(...,)``."""
+        return self._field.signed_distance(points)
+
+    def bounds_distance(self, points: np.ndarray) -> np.ndarray:
+        """Distance from each point to the airspace boundary, m, negative outside; ``(...,)``."""
+        p = np.asarray(points, dtype=float)
+        b = self.bounds_array
+        return np.minimum(p - b[:, 0], b[:, 1] - p).min(axis=-1)
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state.pop("_field", None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        object.__setattr__(self, "_field", ObstacleField(self.obstacles))
+
+
+class ObstacleField:
+    """All obstacles of a scenario as flat arrays, for vectorised exact distances.
+
+    Parameters
+    ----------
+    obstacles : sequence of Cylinder or Box
+    """
+
+    def __init__(self, obstacles: tuple[Obstacle, ...] | list[Obstacle]) -> None:
+        cyl = [o for o in obstacles if isinstance(o, Cylinder)]
+        box = [o for o in obstacles if isinstance(o, Box)]
+        self.n_cylinders = len(cyl)
+        self.n_boxes = len(box)
+        # Index of each column in the original obstacle order, for per-obstacle reporting.
+        self.order = np.array(
+            [i for i, o in enumerate(obstacles) if isinstance(o, Cylinder)]
+            + [i for i, o in enumerate(obstacles) if isinstance(o, Box)],
+            dtype=int,
+        )
+        self.cyl_xy = np.array([c.center for c in cyl], dtype=float).reshape(-1, 2)
+        self.cyl_r = np.array([c.radius for c in cyl], dtype=float)
+        z = np.array([c.z for c in cyl], dtype=float).reshape(-1, 2)
+        self.cyl_zc = z.mean(axis=1)
+        self.cyl_hz = 0.5 * (z[:, 1] - z[:, 0])
+        lo = np.array([b.min for b in box], dtype=float).reshape(-1, 3)
+        hi = np.array([b.max for b in box], dtype=float).reshape(-1, 3)
+        self.box_c = 0.5 * (lo + hi)
+        self.box_h = 0.5 * (hi - lo)
+
+    def __len__(self) -> int:
+        return self.n_cylinders + self.n_boxes
+
+    def distances(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance from every point to every obstacle.
+
+        Parameters
+        ----------
+        points : ndarray, shape (..., 3)
+
+        Returns
+        -------
+        ndarray, shape (..., n_obstacles)
+            Columns are cylinders first, then boxes (``self.order`` maps them back).
+        """
+        p = np.asarray(points, dtype=float)
+        out = []
+        if self.n_cylinders:
+            dxy = p[..., None, :2] - self.cyl_xy
+            dr = np.sqrt(dxy[..., 0] ** 2 + dxy[..., 1] ** 2) - self.cyl_r
+            dz = np.abs(p[..., None, 2] - self.cyl_zc) - self.cyl_hz
+            outside = np.sqrt(np.maximum(dr, 0.0) ** 2 + np.maximum(dz, 0.0) ** 2)
+            out.append(outside + np.minimum(np.maximum(dr, dz), 0.0))
+        if self.n_boxes:
+            q = np.abs(p[..., None, :] - self.box_c) - self.box_h
+            qp = np.maximum(q, 0.0)
+            outside = np.sqrt((qp * qp).sum(axis=-1))
+            out.append(outside + np.minimum(q.max(axis=-1), 0.0))
+        if not out:
+            return np.full(p.shape[:-1] + (0,), np.inf)
+        return out[0] if len(out) == 1 else np.concatenate(out, axis=-1)
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """Least signed distance to any obstacle, m; shape ``points.shape[:-1]``.
+
+        ``+inf`` when there are no obstacles.
+        """
+        d = self.distances(points)
+        if d.shape[-1] == 0:
+            return np.full(d.shape[:-1], np.inf)
+        return d.min(axis=-1)
+
+    def signed_distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Least signed distance and its gradient with respect to the point.
+
+        Parameters
+        ----------
+        points : ndarray, shape (..., 3)
+
+        Returns
+        -------
+        d : ndarray, shape (...)
+            As :meth:`signed_distance`.
+        grad : ndarray, shape (..., 3)
+            Unit-length almost everywhere (the gradient of the nearest obstacle's distance);
+            zero where there are no obstacles.
+        """
+        p = np.asarray(points, dtype=float)
+        d_all = self.distances(p)
+        if d_all.shape[-1] == 0:
+            return np.full(p.shape[:-1], np.inf), np.zeros_like(p)
+        j = d_all.argmin(axis=-1)
+        d = np.take_along_axis(d_all, j[..., None], axis=-1)[..., 0]
+        grad = np.zeros_like(p)
+        is_cyl = j < self.n_cylinders
+        if self.n_cylinders and is_cyl.any():
+            jc = j[is_cyl]
+            pc = p[is_cyl]
+            dxy = pc[:, :2] - self.cyl_xy[jc]
+            rho = np.sqrt((dxy**2).sum(axis=-1))
+            e_r = dxy / np.maximum(rho, 1e-12)[:, None]
+            dr = rho - self.cyl_r[jc]
+            sz = np.sign(pc[:, 2] - self.cyl_zc[jc])
+            sz[sz == 0] = 1.0
+            dz = np.abs(pc[:, 2] - self.cyl_zc[jc]) - self.cyl_hz[jc]
+            g = np.zeros_like(pc)
+            out = (dr > 0) | (dz > 0)
+            a, b = np.maximum(dr, 0.0), np.maximum(dz, 0.0)
+            n = np.maximum(np.hypot(a, b), 1e-12)
+            g[:, :2] = np.where(out[:, None], (a / n)[:, None] * e_r, 0.0)
+            g[:, 2] = np.where(out, b / n * sz, 0.0)
+            inside_r = ~out & (dr >= dz)
+            inside_z = ~out & (dr < dz)
+            g[inside_r, :2] = e_r[inside_r]
+            g[inside_z, 2] = sz[inside_z]
+            grad[is_cyl] = g
+        is_box = ~is_cyl
+        if self.n_boxes and is_box.any():
+            jb = j[is_box] - self.n_cylinders
+            pb = p[is_box]
+            rel = pb - self.box_c[jb]
+            s = np.sign(rel)
+            s[s == 0] = 1.0
+            q = np.abs(rel) - self.box_h[jb]
+            qp = np.maximum(q, 0.0)
+            n = np.sqrt((qp**2).sum(axis=-1))
+            out = n > 0
+            g = np.where(out[:, None], qp * s / np.maximum(n, 1e-12)[:, None], 0.0)
+            k = q.argmax(axis=-1)
+            rows = np.nonzero(~out)[0]
+            g[rows, k[rows]] = s[rows, k[rows]]
+            grad[is_box] = g
+        return d, grad
+
+
+class ClearanceBand:
+    """Exact clearance near the obstacles, cheap far from them (for the cost's penalty band).
+
+    The horizontal plane is cut into square cells; each cell lists the obstacles whose
+    footprint comes within ``reach`` of it. A point is measured only against its cell's list,
+    so the result is the exact least signed distance whenever that distance is below
+    ``reach``, and some value >= ``reach`` otherwise (or ``+inf`` with no candidate). That is
+    all a penalty that vanishes beyond ``reach`` needs, at a fraction of the work of
+    :meth:`ObstacleField.signed_distance` in cluttered scenes.
+
+    Parameters
+    ----------
+    field : ObstacleField
+    bounds : ndarray, shape (3, 2)
+        Airspace, m; the grid covers it plus ``reach`` on every side (points beyond use the
+        nearest edge cell).
+    reach : float
+        Band width, m (buffer plus margin).
+    cell : float
+        Cell size, m.
+    """
+
+    def __init__(
+        self, field: ObstacleField, bounds: np.ndarray, reach: float, cell: float = 50.0
+    ) -> None:
+        self.reach = float(reach)
+        self.cell = float(cell)
+        b = np.asarray(bounds, dtype=float)
+        self.origin = b[:2, 0] - reach
+        extent = b[:2, 1] + reach - self.origin
+        self.shape = tuple(int(v) for v in np.maximum(np.ceil(extent / cell), 1))
+        nx, ny = self.shape
+        lo = self.origin + cell * np.stack(np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij"), -1)
+        lo = lo.reshape(-1, 2)
+        hi = lo + cell
+        # Horizontal distance from each cell rectangle to each footprint.
+        cyl = _rect_gap(lo[:, None, :], hi[:, None, :], field.cyl_xy, field.cyl_xy) - field.cyl_r
+        box = _rect_gap(
+            lo[:, None, :], hi[:, None, :], field.box_c[:, :2] - field.box_h[:, :2],
+            field.box_c[:, :2] + field.box_h[:, :2],
+        )
+        # Pad with a far-away dummy so every list has the same length.
+        far = 1e9
+        self.cyl = np.concatenate(
+            [np.c_[field.cyl_xy, field.cyl_r, field.cyl_zc, field.cyl_hz], [[far, far, 1.0, 0.0, 1.0]]]
+        )
+        self.box_c = np.concatenate([field.box_c, [[far, far, far]]])
+        self.box_h = np.concatenate([field.box_h, [[1.0, 1.0, 1.0]]])
+        self.cyl_table = _lists(cyl <= reach, len(self.cyl) - 1)
+        self.box_table = _lists(box <= reach, len(self.box_c) - 1)
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """Banded least signed distance, shape ``points.shape[:-1]`` (see class notes)."""
+        p = np.asarray(points, dtype=float)
+        shape = p.shape[:-1]
+        x, y, z = (np.ascontiguousarray(p[..., i]).ravel() for i in range(3))
+        nx, ny = self.shape
+        ix = np.clip(((x - self.origin[0]) / self.cell).astype(np.intp), 0, nx - 1)
+        iy = np.clip(((y - self.origin[1]) / self.cell).astype(np.intp), 0, ny - 1)
+        cell = ix * ny + iy
+        best = np.full(x.shape, np.inf)
+        if self.cyl_table.shape[1]:
+            j = self.cyl_table[cell]  # (M, Kc)
+            cx, cy, r, zc, hz = (self.cyl[:, i][j] for i in range(5))
+            dr = np.sqrt((x[:, None] - cx) ** 2 + (y[:, None] - cy) ** 2) - r
+            dz = np.abs(z[:, None] - zc) - hz
+            d = np.sqrt(np.maximum(dr, 0.0) ** 2 + np.maximum(dz, 0.0) ** 2) + np.minimum(
+                np.maximum(dr, dz), 0.0
+            )
+            best = np.minimum(best, d.min(axis=1))
+        if self.box_table.shape[1]:
+            j = self.box_table[cell]  # (M, Kb)
+            qx = np.abs(x[:, None] - self.box_c[j, 0]) - self.box_h[j, 0]
+            qy = np.abs(y[:, None] - self.box_c[j, 1]) - self.box_h[j, 1]
+            qz = np.abs(z[:, None] - self.box_c[j, 2]) - self.box_h[j, 2]
+            out = np.sqrt(
+                np.maximum(qx, 0.0) ** 2 + np.maximum(qy, 0.0) ** 2 + np.maximum(qz, 0.0) ** 2
+            )
+            d = out + np.minimum(np.maximum(np.maximum(qx, qy), qz), 0.0)
+            best = np.minimum(best, d.min(axis=1))
+        return best.reshape(shape)
+
+
+def _rect_gap(lo: np.ndarray, hi: np.ndarray, olo: np.ndarray, ohi: np.ndarray) -> np.ndarray:
+    """Distance between axis-aligned rectangles ``[lo, hi]`` and ``[olo, ohi]`` (0 if they meet)."""
+    gap = np.maximum(np.maximum(olo - hi, lo - ohi), 0.0)
+    return np.sqrt((gap * gap).sum(axis=-1))
+
+
+def _lists(mask: np.ndarray, pad: int) -> np.ndarray:
+    """Per-row indices of True columns, padded with ``pad`` to the longest row: ``(rows, K)``."""
+    counts = mask.sum(axis=1)
+    K = int(counts.max()) if mask.size else 0
+    table = np.full((mask.shape[0], K), pad, dtype=np.intp)
+    rows, cols = np.nonzero(mask)
+    slot = np.arange(len(rows)) - np.repeat(np.cumsum(counts) - counts, counts)
+    table[rows, slot] = cols
+    return table
