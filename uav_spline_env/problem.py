@@ -23,6 +23,7 @@ from uav_spline_env.bspline import (
 )
 from uav_spline_env.config import CostConfig, SplineConfig
 from uav_spline_env.cost import CostResult, cost
+from uav_spline_env.planner import PlannerConfig, raw_waypoints
 from uav_spline_env.world import ClearanceBand, Scenario
 
 __all__ = ["Problem"]
@@ -78,6 +79,27 @@ class Problem:
         reach = self.scenario.buffer + self.cost_config.clearance_margin_m
         band = ClearanceBand(self.scenario.field, self.scenario.bounds_array, reach)
         object.__setattr__(self, "band", band)
+
+    @classmethod
+    def from_scenario(
+        cls,
+        scenario: Scenario,
+        spline: SplineConfig | None = None,
+        cost_config: CostConfig | None = None,
+        planner: PlannerConfig | None = None,
+    ) -> Problem:
+        """Problem for a scenario: its file's waypoints, or the (cached) planner's track.
+
+        A file's track that does not begin at ``start`` or end at ``goal`` gets them added, so
+        the pinned fit always joins start to goal.
+        """
+        wp = np.asarray(raw_waypoints(scenario, planner or PlannerConfig()), dtype=float)
+        if not np.allclose(wp[0], scenario.start):
+            wp = np.vstack([scenario.start, wp])
+        if not np.allclose(wp[-1], scenario.goal):
+            wp = np.vstack([wp, scenario.goal])
+        wp[0], wp[-1] = scenario.start, scenario.goal
+        return cls(scenario, wp, spline or SplineConfig(), cost_config or CostConfig())
 
     # --- knots -----------------------------------------------------------------------------
 

@@ -1,0 +1,103 @@
+"""Fixed-rule solvers: the raw polyline and three fixed-knot least-squares fits.
+
+None of them looks at obstacles: a fit that cuts a corner through a building is reported as
+such (``collision_free = False``), never quietly repaired.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import make_splprep
+
+from agents.solver import make_solution
+from uav_spline_env.bspline import Spline, fit_control_points
+from uav_spline_env.problem import Problem
+from uav_spline_env.solution import Solution
+
+__all__ = ["ChordSolver", "FitpackSolver", "PolylineSolver", "UniformSolver", "fitpack_knots"]
+
+
+@dataclass(frozen=True)
+class PolylineSolver:
+    """The planner's raw track, exported as a degree-1 B-spline (the paper's baseline)."""
+
+    name: str = "polyline"
+
+    def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
+        t0 = time.perf_counter()
+        spline = problem.polyline()
+        return make_solution(problem, self.name, spline, time.perf_counter() - t0, 0, seed)
+
+
+@dataclass(frozen=True)
+class UniformSolver:
+    """Uniform interior knots, control points by the pinned least-squares fit."""
+
+    name: str = "uniform"
+
+    def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
+        t0 = time.perf_counter()
+        spline = problem.spline_from_knots(problem.repair(problem.uniform_knots()))
+        return make_solution(problem, self.name, spline, time.perf_counter() - t0, 1, seed)
+
+
+@dataclass(frozen=True)
+class ChordSolver:
+    """Chord-length averaged knots (Piegl & Tiller eq. 9.69), pinned least-squares fit."""
+
+    name: str = "chord"
+
+    def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
+        t0 = time.perf_counter()
+        spline = problem.spline_from_knots(problem.chord_knots())
+        return make_solution(problem, self.name, spline, time.perf_counter() - t0, 1, seed)
+
+
+def fitpack_knots(problem: Problem, smoothing_m: float | None = None) -> np.ndarray:
+    """Interior knots chosen by FITPACK's smoothing spline (``scipy.interpolate.make_splprep``).
+
+    Parameters
+    ----------
+    problem : Problem
+    smoothing_m : float, optional
+        RMS deviation FITPACK may leave, m; ``s = W * smoothing_m**2``. Defaults to the cost's
+        ``data_scale_m``. The knot count is capped at the problem's (``nest``).
+
+    Returns
+    -------
+    ndarray, shape (q',)
+        FITPACK's interior knots, repaired; ``q'`` may be below the problem's ``q`` when
+        FITPACK needs fewer knots.
+    """
+    sigma = problem.cost_config.data_scale_m if smoothing_m is None else smoothing_m
+    W = len(problem.waypoints)
+    k = problem.degree
+    spl, _ = make_splprep(
+        problem.waypoints.T,
+        u=problem.params,
+        k=k,
+        s=W * sigma**2,
+        nest=max(problem.n_control + k + 1, 2 * k + 2),
+    )
+    interior = np.asarray(spl.t[k + 1 : len(spl.t) - k - 1], dtype=float)
+    interior = interior[(interior > 0) & (interior < 1)]
+    return problem.repair(interior)
+
+
+@dataclass(frozen=True)
+class FitpackSolver:
+    """FITPACK-adaptive knots (smoothing spline), refitted with the ends pinned."""
+
+    name: str = "fitpack"
+    smoothing_m: float | None = None
+
+    def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
+        t0 = time.perf_counter()
+        interior = fitpack_knots(problem, self.smoothing_m)
+        knots = problem.full_knots(interior)
+        c = fit_control_points(knots, problem.params, problem.waypoints, problem.degree)
+        spline = Spline(knots, c, problem.degree)
+        return make_solution(problem, self.name, spline, time.perf_counter() - t0, 1, seed)

@@ -1,0 +1,137 @@
+"""The ``uav-spline`` command line.
+
+Exit status: 0 on success, 2 on bad input (one line on stderr, nothing written), 1 on an
+internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from training.errors import InputError
+
+__all__ = ["main"]
+
+
+def _smooth(args: argparse.Namespace) -> int:
+    from agents.registry import make_solver
+    from uav_spline_env.config import SplineConfig, preset
+    from uav_spline_env.io import load_scenario
+    from uav_spline_env.problem import Problem
+    from uav_spline_env.solution import write_solution
+
+    scenario = load_scenario(args.scenario)
+    try:
+        solver = make_solver(args.method)
+    except KeyError as exc:
+        raise InputError(f"--method: {exc.args[0]}") from None
+    problem = Problem.from_scenario(
+        scenario, spline=SplineConfig(n_control=args.n_control), cost_config=preset(args.preset)
+    )
+    solution = solver.solve(problem, seed=args.seed)
+    write_solution(args.out, solution)
+    print(format_summary(solution))
+    return 0
+
+
+def format_summary(solution) -> str:
+    """A few lines: metrics, J and its terms, collision-free."""
+    m = solution.evaluation.metrics
+    ev = solution.evaluation
+    terms = "  ".join(f"{k}={v:.4g}" for k, v in ev.terms.items())
+    return "\n".join(
+        [
+            f"{solution.scenario}  method={solution.method}  seed={solution.seed}",
+            f"  length {m.length_m:.1f} m   max curvature {m.max_curvature_per_m:.4f} 1/m   "
+            f"straightness {m.straightness_ratio:.4f}",
+            f"  min clearance {m.min_clearance_m:.2f} m   collision_free={m.collision_free}   "
+            f"inside_bounds={m.inside_bounds}",
+            f"  max speed {m.max_speed_mps:.2f} m/s   max accel {m.max_accel_mps2:.2f} m/s^2",
+            f"  J = {ev.total:.4f}   [{terms}]",
+            f"  compute {solution.compute_time_s * 1e3:.2f} ms   evaluations {solution.evaluations}",
+        ]
+    )
+
+
+def _scenario(args: argparse.Namespace) -> int:
+    from uav_spline_env.scenarios import write_suite
+
+    paths = write_suite(args.suite, args.out)
+    for p in paths:
+        print(p)
+    return 0
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be positive, got {value}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="uav-spline", description="Adaptive B-spline UAV path smoothing: solvers, RL, comparison."
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("smooth", help="smooth one scenario with one method")
+    p.add_argument("scenario", type=Path, help="scenario JSON file")
+    p.add_argument("--method", default="chord", help="solver name (default: chord)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, required=True, help="solution JSON to write")
+    p.add_argument("--n-control", type=_positive_int, default=14, help="control points (default 14)")
+    p.add_argument("--preset", default="default", help="cost preset: default, surveillance, "
+                   "search_and_rescue")
+    p.set_defaults(func=_smooth)
+
+    p = sub.add_parser("scenario", help="write a named scenario suite as files")
+    p.add_argument("--suite", default="default", help="paper5, layouts or default")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.set_defaults(func=_scenario)
+
+    for name, module in (("compare", "training.compare"), ("train", "training.train"),
+                         ("evaluate", "training.evaluate")):
+        try:
+            mod = __import__(module, fromlist=["add_arguments"])
+        except ImportError:
+            continue
+        p = sub.add_parser(name, help=(mod.__doc__ or "").strip().splitlines()[0])
+        mod.add_arguments(p)
+        p.set_defaults(func=mod.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from uav_spline_env.io import ScenarioError
+    from uav_spline_env.planner import PlanningError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return int(args.func(args) or 0)
+    except (InputError, ScenarioError, PlanningError) as exc:
+        print(f"uav-spline {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"uav-spline {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
+        logging.getLogger(__name__).debug("internal error", exc_info=True)
+        print(f"uav-spline {args.command}: internal error: {type(exc).__name__}: {exc}",
+              file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

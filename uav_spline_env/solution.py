@@ -1,0 +1,134 @@
+"""Solutions and the solution file: one writer and one reader for every solver.
+
+File format (JSON, DESIGN.md)::
+
+    {"scenario": "...", "method": "...", "seed": 0, "degree": 3,
+     "knots": [...], "control_points": [[x, y, z], ...],
+     "metrics": {"length_m", "max_curvature_per_m", "straightness_ratio", "min_clearance_m",
+                 "collision_free", "compute_time_s", "max_speed_mps", "max_accel_mps2",
+                 "inside_bounds"},
+     "cost": {"total": J, "terms": {"data", "curvature", "dynamics", "length", "knots",
+                                    "obstacle"}},
+     "evaluations": N, "history": [best J per generation or step, ...]}
+
+``scipy.interpolate.BSpline(knots, control_points, degree)`` reproduces the curve exactly.
+``seed`` and ``history`` are optional extras (``history`` is empty for one-shot methods).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from uav_spline_env.bspline import Spline
+from uav_spline_env.evaluation import Evaluation
+from uav_spline_env.metrics import Metrics
+
+__all__ = ["Solution", "read_solution", "write_json_atomic", "write_solution"]
+
+
+@dataclass(frozen=True)
+class Solution:
+    """What a solver returns.
+
+    Attributes
+    ----------
+    scenario : str
+        Scenario name.
+    method : str
+        Solver name in the registry (e.g. ``"ga+refine"``).
+    spline : Spline
+    evaluation : Evaluation
+    compute_time_s : float
+        Solver wall time, s (planning and loading excluded).
+    evaluations : int
+        Number of J evaluations (a fit counts as part of its evaluation).
+    seed : int or None
+    history : tuple of float
+        Best J after each generation / iteration, for convergence plots.
+    """
+
+    scenario: str
+    method: str
+    spline: Spline
+    evaluation: Evaluation
+    compute_time_s: float
+    evaluations: int
+    seed: int | None = None
+    history: tuple[float, ...] = field(default_factory=tuple)
+
+    def to_dict(self) -> dict:
+        """The JSON-ready solution-file mapping."""
+        metrics = self.evaluation.metrics.as_dict()
+        metrics["compute_time_s"] = float(self.compute_time_s)
+        return {
+            "scenario": self.scenario,
+            "method": self.method,
+            "seed": self.seed,
+            "degree": int(self.spline.degree),
+            "knots": [float(v) for v in self.spline.knots],
+            "control_points": [[float(v) for v in p] for p in self.spline.control_points],
+            "metrics": {k: (bool(v) if isinstance(v, bool | np.bool_) else float(v))
+                        for k, v in metrics.items()},
+            "cost": {
+                "total": float(self.evaluation.total),
+                "terms": {k: float(v) for k, v in self.evaluation.terms.items()},
+            },
+            "evaluations": int(self.evaluations),
+            "history": [float(v) for v in self.history],
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Solution:
+        """Inverse of :meth:`to_dict`."""
+        m = dict(data["metrics"])
+        compute_time = float(m.pop("compute_time_s", 0.0))
+        metrics = Metrics(**m)
+        evaluation = Evaluation(
+            total=float(data["cost"]["total"]),
+            terms={k: float(v) for k, v in data["cost"]["terms"].items()},
+            metrics=metrics,
+        )
+        spline = Spline(np.array(data["knots"]), np.array(data["control_points"]),
+                        int(data["degree"]))
+        return cls(
+            scenario=data["scenario"],
+            method=data["method"],
+            spline=spline,
+            evaluation=evaluation,
+            compute_time_s=compute_time,
+            evaluations=int(data.get("evaluations", 0)),
+            seed=data.get("seed"),
+            history=tuple(data.get("history", ())),
+        )
+
+
+def write_json_atomic(path: str | os.PathLike, data: object) -> None:
+    """Write JSON to ``path`` atomically (temp file in the same folder, then ``os.replace``)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(data, fh, indent=1, allow_nan=True)
+            fh.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_solution(path: str | os.PathLike, solution: Solution) -> None:
+    """Write a solution file atomically."""
+    write_json_atomic(path, solution.to_dict())
+
+
+def read_solution(path: str | os.PathLike) -> Solution:
+    """Read a solution file written by :func:`write_solution`."""
+    with open(path) as fh:
+        return Solution.from_dict(json.load(fh))
