@@ -223,16 +223,15 @@ def evaluate_batch(
     u = np.asarray(u, dtype=float)
     k = degree
     if knots.ndim == 1:
-        spl = BSpline(knots, c, k)
+        spl = BSpline.construct_fast(knots, c, k)
         return [spl(u, nu=d) for d in range(max_derivative + 1)]
     P, m = knots.shape
     n = m - k - 1
     starts = knots[:, k:n]  # (P, n - k) span starts
-    mats = basis_matrices(knots, starts, k, k)
+    # (k+1, 3, P * spans): components first, so every array below has a long contiguous last
+    # axis (numpy is slow on a trailing axis of length 3).
+    coef = np.moveaxis(_span_coefficients(knots, c, k), -1, 1).reshape(k + 1, 3, -1)
     fact = [1.0, 1.0, 2.0, 6.0, 24.0, 120.0]
-    # Coefficients as (k+1, 3, P * spans): components first, so every array below has a long
-    # contiguous last axis (numpy is slow on a trailing axis of length 3).
-    coef = np.stack([np.moveaxis(mats[j] @ c, -1, 0).reshape(3, -1) / fact[j] for j in range(k + 1)])
     # Span number of each shared sample: how many interior knots are <= u, by counting where
     # each row's knots fall among the sorted samples (P * q look-ups instead of P * S).
     S = len(u)
@@ -252,6 +251,47 @@ def evaluate_batch(
             acc = acc * tau + a[j] * (fact[j] / fact[j - d])
         out.append(np.moveaxis(acc.reshape(3, P, S), 0, -1))
     return out
+
+
+def _span_coefficients(t: np.ndarray, c: np.ndarray, k: int) -> np.ndarray:
+    """Taylor coefficients ``C^(j)(t_s) / j!`` of every span, shape ``(k+1, P, n-k, 3)``.
+
+    At the start of span ``s`` the span index is known, so the Cox-de Boor triangle and the
+    hodograph control points ``Q^(d)_i = (k-d+1) (Q^(d-1)_{i+1} - Q^(d-1)_i) /
+    (t_{i+k+1} - t_{i+d})`` are plain slices: no searches or gathers. Then
+    ``C^(d)(t_s) = sum_r N_{s-k+d+r, k-d}(t_s) Q^(d)_{s-k+r}``.
+    """
+    P, m = t.shape
+    n = m - k - 1
+    ns = n - k
+    u = t[:, k:n]
+    # Cox-de Boor at u = t_s for s = k .. n-1: t[s + j] is the slice t[:, k + j : n + j].
+    tk = {j: t[:, k + j : n + j] for j in range(1 - k, k + 1)}
+    vals = [np.ones((P, ns))]
+    levels = [vals]
+    for j in range(1, k + 1):
+        new = []
+        saved = np.zeros((P, ns))
+        for r in range(j):
+            right, left = tk[r + 1] - u, u - tk[r + 1 - j]
+            temp = vals[r] / (right + left)
+            new.append(saved + right * temp)
+            saved = left * temp
+        new.append(saved)
+        vals = new
+        levels.append(vals)
+    Q = c
+    fact = 1.0
+    out = []
+    for d in range(k + 1):
+        if d:
+            i = np.arange(n - d)
+            Q = (k - d + 1) * np.diff(Q, axis=1) / (t[:, i + k + 1] - t[:, i + d])[..., None]
+            fact *= d
+        lv = levels[k - d]
+        acc = sum(lv[r][..., None] * Q[:, r : r + ns] for r in range(k - d + 1))
+        out.append(acc / fact)
+    return np.stack(out)
 
 
 def parameterize(points: np.ndarray, method: str = "chord") -> np.ndarray:

@@ -167,10 +167,12 @@ def cost(problem: Problem, knots: np.ndarray, control_points: np.ndarray, degree
     c = np.asarray(control_points, dtype=float)
     if degree == 1:
         return _polyline_cost(problem, np.atleast_2d(knots), c.reshape((-1,) + c.shape[-2:]))
-    X, V, A = evaluate_batch(knots, c, problem.sample_params, degree, 2)
-    at_wp = evaluate_batch(knots, c, problem.params, degree, 0)[0]
+    # One pass over the cost samples and the waypoint parameters together.
+    S = len(problem.sample_params)
+    X, V, A = evaluate_batch(knots, c, problem.eval_params, degree, 2)
     if knots.ndim == 1:
-        knots, X, V, A, at_wp = knots[None], X[None], V[None], A[None], at_wp[None]
+        knots, X, V, A = knots[None], X[None], V[None], A[None]
+    X, at_wp, V, A = X[:, :S], X[:, S:], V[:, :S], A[:, :S]
     sp = np.sqrt((V * V).sum(axis=-1))
     ds = problem.sample_weights * sp
     L = ds.sum(axis=-1, keepdims=True)

@@ -50,6 +50,8 @@ class Problem:
         Length of the raw polyline, m (normaliser of the length and curvature terms).
     sample_params, sample_weights : ndarray, shape (S,)
         Uniform parameters where J samples the curve, and their trapezoidal weights (sum 1).
+    eval_params : ndarray, shape (S + W,)
+        ``sample_params`` then ``params``: everything the cost evaluates, in one pass.
     band : ClearanceBand
         Exact clearance within buffer + margin, used by the obstacle term.
     """
@@ -76,6 +78,7 @@ class Problem:
         w[[0, -1]] *= 0.5
         object.__setattr__(self, "sample_params", u)
         object.__setattr__(self, "sample_weights", w)
+        object.__setattr__(self, "eval_params", np.concatenate([u, params]))
         reach = self.scenario.buffer + self.cost_config.clearance_margin_m
         band = ClearanceBand(self.scenario.field, self.scenario.bounds_array, reach)
         object.__setattr__(self, "band", band)

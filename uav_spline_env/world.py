@@ -276,7 +276,7 @@ class ClearanceBand:
     """
 
     def __init__(
-        self, field: ObstacleField, bounds: np.ndarray, reach: float, cell: float = 50.0
+        self, field: ObstacleField, bounds: np.ndarray, reach: float, cell: float = 25.0
     ) -> None:
         self.reach = float(reach)
         self.cell = float(cell)
@@ -299,10 +299,15 @@ class ClearanceBand:
         self.cyl = np.concatenate(
             [np.c_[field.cyl_xy, field.cyl_r, field.cyl_zc, field.cyl_hz], [[far, far, 1.0, 0.0, 1.0]]]
         )
-        self.box_c = np.concatenate([field.box_c, [[far, far, far]]])
-        self.box_h = np.concatenate([field.box_h, [[1.0, 1.0, 1.0]]])
-        self.cyl_table = _lists(cyl <= reach, len(self.cyl) - 1)
-        self.box_table = _lists(box <= reach, len(self.box_c) - 1)
+        self.box = np.concatenate(
+            [np.c_[field.box_c, field.box_h], [[far, far, far, 1.0, 1.0, 1.0]]]
+        )
+        # Parameters as rows, so a gather gives contiguous (n_params, M) arrays.
+        self.cyl_cols = np.ascontiguousarray(self.cyl.T)
+        self.box_cols = np.ascontiguousarray(self.box.T)
+        # (K, n_cells) candidate tables, padded with the dummy's index.
+        self.cyl_table = _lists(cyl <= reach, len(self.cyl) - 1).T.copy()
+        self.box_table = _lists(box <= reach, len(self.box) - 1).T.copy()
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Banded least signed distance, shape ``points.shape[:-1]`` (see class notes)."""
@@ -310,29 +315,29 @@ class ClearanceBand:
         shape = p.shape[:-1]
         x, y, z = (np.ascontiguousarray(p[..., i]).ravel() for i in range(3))
         nx, ny = self.shape
-        ix = np.clip(((x - self.origin[0]) / self.cell).astype(np.intp), 0, nx - 1)
-        iy = np.clip(((y - self.origin[1]) / self.cell).astype(np.intp), 0, ny - 1)
+        ix = np.clip(((x - self.origin[0]) * (1.0 / self.cell)).astype(np.intp), 0, nx - 1)
+        iy = np.clip(((y - self.origin[1]) * (1.0 / self.cell)).astype(np.intp), 0, ny - 1)
         cell = ix * ny + iy
         best = np.full(x.shape, np.inf)
-        if self.cyl_table.shape[1]:
-            j = self.cyl_table[cell]  # (M, Kc)
-            cx, cy, r, zc, hz = (self.cyl[:, i][j] for i in range(5))
-            dr = np.sqrt((x[:, None] - cx) ** 2 + (y[:, None] - cy) ** 2) - r
-            dz = np.abs(z[:, None] - zc) - hz
-            d = np.sqrt(np.maximum(dr, 0.0) ** 2 + np.maximum(dz, 0.0) ** 2) + np.minimum(
+        # Candidates along axis 0 (K, M): reductions over K become elementwise minima.
+        for kk in range(self.cyl_table.shape[0]):
+            cx, cy, r, zc, hz = np.take(self.cyl_cols, self.cyl_table[kk, cell], axis=1)
+            dr = np.hypot(x - cx, y - cy) - r
+            dz = np.abs(z - zc) - hz
+            d = np.hypot(np.maximum(dr, 0.0), np.maximum(dz, 0.0)) + np.minimum(
                 np.maximum(dr, dz), 0.0
             )
-            best = np.minimum(best, d.min(axis=1))
-        if self.box_table.shape[1]:
-            j = self.box_table[cell]  # (M, Kb)
-            qx = np.abs(x[:, None] - self.box_c[j, 0]) - self.box_h[j, 0]
-            qy = np.abs(y[:, None] - self.box_c[j, 1]) - self.box_h[j, 1]
-            qz = np.abs(z[:, None] - self.box_c[j, 2]) - self.box_h[j, 2]
+            np.minimum(best, d, out=best)
+        for kk in range(self.box_table.shape[0]):
+            cx, cy, cz, hx, hy, hz = np.take(self.box_cols, self.box_table[kk, cell], axis=1)
+            qx = np.abs(x - cx) - hx
+            qy = np.abs(y - cy) - hy
+            qz = np.abs(z - cz) - hz
             out = np.sqrt(
                 np.maximum(qx, 0.0) ** 2 + np.maximum(qy, 0.0) ** 2 + np.maximum(qz, 0.0) ** 2
             )
             d = out + np.minimum(np.maximum(np.maximum(qx, qy), qz), 0.0)
-            best = np.minimum(best, d.min(axis=1))
+            np.minimum(best, d, out=best)
         return best.reshape(shape)
 
 
