@@ -6,7 +6,9 @@ such (``collision_free = False``), never quietly repaired.
 
 from __future__ import annotations
 
+import logging
 import time
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +18,8 @@ from agents.solver import make_solution
 from uav_spline_env.bspline import Spline, fit_control_points
 from uav_spline_env.problem import Problem
 from uav_spline_env.solution import Solution
+
+logger = logging.getLogger(__name__)
 
 __all__ = ["ChordSolver", "FitpackSolver", "PolylineSolver", "UniformSolver", "fitpack_knots"]
 
@@ -75,13 +79,19 @@ def fitpack_knots(problem: Problem, smoothing_m: float | None = None) -> np.ndar
     sigma = problem.cost_config.data_scale_m if smoothing_m is None else smoothing_m
     W = len(problem.waypoints)
     k = problem.degree
-    spl, _ = make_splprep(
-        problem.waypoints.T,
-        u=problem.params,
-        k=k,
-        s=W * sigma**2,
-        nest=max(problem.n_control + k + 1, 2 * k + 2),
-    )
+    with warnings.catch_warnings(record=True) as caught:
+        # With the knot count capped FITPACK may stop short of fp = s and warn; its
+        # approximation is still what we want (the best knots it found within the cap).
+        warnings.simplefilter("always")
+        spl, _ = make_splprep(
+            problem.waypoints.T,
+            u=problem.params,
+            k=k,
+            s=W * sigma**2,
+            nest=max(problem.n_control + k + 1, 2 * k + 2),
+        )
+    for w in caught:
+        logger.debug("FITPACK: %s", str(w.message).splitlines()[0])
     interior = np.asarray(spl.t[k + 1 : len(spl.t) - k - 1], dtype=float)
     interior = interior[(interior > 0) & (interior < 1)]
     return problem.repair(interior)

@@ -52,7 +52,8 @@ def format_summary(solution) -> str:
             f"inside_bounds={m.inside_bounds}",
             f"  max speed {m.max_speed_mps:.2f} m/s   max accel {m.max_accel_mps2:.2f} m/s^2",
             f"  J = {ev.total:.4f}   [{terms}]",
-            f"  compute {solution.compute_time_s * 1e3:.2f} ms   evaluations {solution.evaluations}",
+            f"  compute {solution.compute_time_s * 1e3:.2f} ms   "
+            f"evaluations {solution.evaluations}",
         ]
     )
 
@@ -78,7 +79,8 @@ def _positive_int(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="uav-spline", description="Adaptive B-spline UAV path smoothing: solvers, RL, comparison."
+        prog="uav-spline",
+        description="Adaptive B-spline UAV path smoothing: solvers, RL, comparison.",
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -88,9 +90,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", default="chord", help="solver name (default: chord)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True, help="solution JSON to write")
-    p.add_argument("--n-control", type=_positive_int, default=14, help="control points (default 14)")
-    p.add_argument("--preset", default="default", help="cost preset: default, surveillance, "
-                   "search_and_rescue")
+    p.add_argument(
+        "--n-control", type=_positive_int, default=14, help="control points (default 14)"
+    )
+    p.add_argument(
+        "--preset", default="default", help="cost preset: default, surveillance, search_and_rescue"
+    )
     p.set_defaults(func=_smooth)
 
     p = sub.add_parser("scenario", help="write a named scenario suite as files")
@@ -98,8 +103,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.set_defaults(func=_scenario)
 
-    for name, module in (("compare", "training.compare"), ("train", "training.train"),
-                         ("evaluate", "training.evaluate")):
+    for name, module in (
+        ("compare", "training.compare"),
+        ("train", "training.train"),
+        ("evaluate", "training.evaluate"),
+    ):
         try:
             mod = __import__(module, fromlist=["add_arguments"])
         except ImportError:
@@ -116,8 +124,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
     try:
         return int(args.func(args) or 0)
     except (InputError, ScenarioError, PlanningError) as exc:
@@ -128,8 +138,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
         logging.getLogger(__name__).debug("internal error", exc_info=True)
-        print(f"uav-spline {args.command}: internal error: {type(exc).__name__}: {exc}",
-              file=sys.stderr)
+        print(
+            f"uav-spline {args.command}: internal error: {type(exc).__name__}: {exc}",
+            file=sys.stderr,
+        )
         return 1
 
 

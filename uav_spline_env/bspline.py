@@ -7,12 +7,14 @@ takes it: ``knots`` has ``n + degree + 1`` entries with ``degree + 1`` zeros at 
 
 Everything here is batched: a leading axis ``P`` of knot vectors (a GA population, a vector of
 envs) is evaluated in one call. Basis values come from the Cox-de Boor triangle restricted to
-the active span; derivative bases from the same triangle's lower-degree levels (the derivative recurrence), so
-``C^(d)(u) = B_d(u) @ c`` with dense ``B_d`` matrices that the cost and its gradient reuse.
+the active span and derivative bases from its lower-degree levels (the derivative recurrence),
+so ``C^(d)(u) = B_d(u) @ c`` with dense ``B_d`` matrices that the cost's gradient reuses. A
+batch of curves is evaluated from per-span Taylor coefficients (:func:`evaluate_batch`).
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -101,7 +103,7 @@ def _spans(knots: np.ndarray, u: np.ndarray, degree: int) -> np.ndarray:
     shift = 2.0 * np.arange(P)[:, None]
     s = np.searchsorted((knots + shift).ravel(), (u + shift).ravel(), side="right")
     s = s.reshape(P, -1) - 1 - m * np.arange(P)[:, None]
-    return np.clip(s, degree, n - 1)
+    return np.minimum(np.maximum(s, degree), n - 1)
 
 
 def basis_matrices(
@@ -137,7 +139,8 @@ def basis_matrices(
     # Knot gathers t[s + j] for j = 1-k .. k, shared by the values and every derivative.
     base = s + m * np.arange(P)[:, None]
     flat_t = t.ravel()
-    tk = {j: flat_t[np.clip(base + j, 0, P * m - 1)] for j in range(1 - k, k + 1)}
+    # s + j stays inside [1, m - 1] because s is clipped to [k, n - 1] and m = n + k + 1.
+    tk = {j: flat_t[base + j] for j in range(1 - k, k + 1)}
     left = [None] + [u - tk[1 - j] for j in range(1, k + 1)]
     right = [None] + [tk[j] - u for j in range(1, k + 1)]
     vals = [np.ones((P, N))]
@@ -377,6 +380,17 @@ def chord_knots(params: np.ndarray, n_control: int, degree: int = 3) -> np.ndarr
     return repair_knots(knots, min_knot_gap(q, 0.01))
 
 
+@functools.lru_cache(maxsize=64)
+def _second_difference_gram(n: int) -> np.ndarray:
+    """``D2^T D2`` for the second difference ``D2`` of ``n`` control points, ``(n, n)``."""
+    D2 = np.zeros((max(n - 2, 0), n))
+    idx = np.arange(n - 2)
+    D2[idx, idx], D2[idx, idx + 1], D2[idx, idx + 2] = 1.0, -2.0, 1.0
+    G = D2.T @ D2
+    G.setflags(write=False)
+    return G
+
+
 def fit_control_points(
     knots: np.ndarray,
     params: np.ndarray,
@@ -411,29 +425,28 @@ def fit_control_points(
     -------
     ndarray, shape (n, 3) or (P, n, 3)
     """
-    B = basis_matrices(knots, params, degree)[0] if basis is None else basis
+    if basis is not None:
+        B = basis
+    elif np.ndim(knots) == 1:
+        B = BSpline.design_matrix(params, knots, degree).toarray()
+    else:
+        B = basis_matrices(knots, params, degree)[0]
     single = B.ndim == 2
     if single:
         B = B[None]
     P, W, n = B.shape
     y = np.asarray(points, dtype=float)
-    D2 = np.zeros((max(n - 2, 0), n))
-    idx = np.arange(n - 2)
-    D2[idx, idx], D2[idx, idx + 1], D2[idx, idx + 2] = 1.0, -2.0, 1.0
-    BtB = np.einsum("pwi,pwj->pij", B, B)
-    lam = regularization * np.einsum("pii->p", BtB)[:, None, None] / n
-    A = BtB + lam * (D2.T @ D2)
-    rhs = np.einsum("pwi,wd->pid", B, y)
+    Bt = B.transpose(0, 2, 1)
+    BtB = Bt @ B
+    lam = regularization * np.trace(BtB, axis1=1, axis2=2)[:, None, None] / n
+    A = BtB + lam * _second_difference_gram(n)
+    rhs = Bt @ y
     if not pin_ends:
         c = np.linalg.solve(A, rhs)
     else:
-        ends = np.stack([y[0], y[-1]])  # (2, 3)
-        inner = slice(1, n - 1)
-        # Move the known end columns to the right-hand side.
-        rhs_in = rhs[:, inner] - A[:, inner][:, :, [0, n - 1]] @ ends
-        c_in = np.linalg.solve(A[:, inner, inner], rhs_in)
-        c = np.concatenate(
-            [np.broadcast_to(ends[0], (P, 1, 3)), c_in, np.broadcast_to(ends[1], (P, 1, 3))],
-            axis=1,
-        )
+        # Move the known end columns to the right-hand side and solve for the interior.
+        c = np.empty((P, n, 3))
+        c[:, 0], c[:, -1] = y[0], y[-1]
+        rhs_in = rhs[:, 1:-1] - A[:, 1:-1, :1] * y[0] - A[:, 1:-1, -1:] * y[-1]
+        c[:, 1:-1] = np.linalg.solve(A[:, 1:-1, 1:-1], rhs_in)
     return c[0] if single else c

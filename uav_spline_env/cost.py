@@ -91,9 +91,8 @@ def menger_curvature(points: np.ndarray) -> np.ndarray:
 
 def _knot_term(knots: np.ndarray, degree: int) -> np.ndarray:
     n = knots.shape[-1] - degree - 1
-    h = np.diff(knots[..., degree : n + 1], axis=-1)
-    h = np.maximum(h, 1e-12)
-    r = np.log(h / h.mean(axis=-1, keepdims=True))
+    # Spans of a clamped vector on [0, 1] sum to 1, so their mean is 1 / (n - degree).
+    r = np.log(np.maximum(np.diff(knots[..., degree : n + 1], axis=-1), 1e-12) * (n - degree))
     return (r * r).mean(axis=-1)
 
 
@@ -147,7 +146,9 @@ def _terms_from_samples(
     return CostResult(total=np.asarray(total, dtype=float), terms=terms)
 
 
-def cost(problem: Problem, knots: np.ndarray, control_points: np.ndarray, degree: int = 3) -> CostResult:
+def cost(
+    problem: Problem, knots: np.ndarray, control_points: np.ndarray, degree: int = 3
+) -> CostResult:
     """J for one spline or a batch, in one vectorised pass.
 
     Parameters
@@ -195,9 +196,7 @@ def _polyline_cost(problem: Problem, knots: np.ndarray, c: np.ndarray) -> CostRe
     v = problem.cost_config.limits.v_cruise_mps
     vel = np.full_like(ds, v)
     acc = v * v * kappa
-    at_wp = np.stack(
-        [Spline(kn, ci, 1)(problem.params) for kn, ci in zip(knots, c, strict=True)]
-    )
+    at_wp = np.stack([Spline(kn, ci, 1)(problem.params) for kn, ci in zip(knots, c, strict=True)])
     return _terms_from_samples(problem, c, ds, kappa, vel, acc, at_wp, knots, 1)
 
 
@@ -282,7 +281,10 @@ def cost_and_gradient(
     gA += wd * (e * 2.0 * r3 / lim.kappa_max_per_m)[:, None] * dk_dA
     gL += wd * (
         -dynamics / L
-        + (e * (2.0 * r1 * (-vel / L) / lim.v_max_mps + 2.0 * r2 * (-2.0 * acc / L) / lim.a_max_mps2)).sum()
+        + (
+            e
+            * (2.0 * r1 * (-vel / L) / lim.v_max_mps + 2.0 * r2 * (-2.0 * acc / L) / lim.a_max_mps2)
+        ).sum()
     )
     # obstacle and airspace
     d, grad_d = problem.scenario.field.signed_distance_and_gradient(X)

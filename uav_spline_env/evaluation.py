@@ -40,4 +40,3 @@ def evaluate(problem: Problem, spline: Spline) -> Evaluation:
     terms = {name: float(res.terms[name][0]) for name in TERMS}
     metrics = compute_metrics(problem.scenario, spline, problem.cost_config.limits)
     return Evaluation(total=float(res.total[0]), terms=terms, metrics=metrics)
-

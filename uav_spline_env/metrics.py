@@ -117,7 +117,8 @@ def _min_clearance(scenario: Scenario, spline: Spline, u: np.ndarray, X: np.ndar
         lo, hi = u[max(i - 1, 0)], u[min(i + 1, len(u) - 1)]
         if hi <= lo:
             continue
-        res = minimize_scalar(clearance_at, bounds=(lo, hi), method="bounded",
-                              options={"xatol": 1e-9})
+        res = minimize_scalar(
+            clearance_at, bounds=(lo, hi), method="bounded", options={"xatol": 1e-9}
+        )
         best = min(best, float(res.fun))
     return best

@@ -65,10 +65,24 @@ def plot_scenario(
             lo, hi = c - o.radius, c + o.radius
             z0, z1 = o.z
         elif isinstance(o, Box):
-            top.add_patch(Rectangle(o.min[:2], o.max[0] - o.min[0], o.max[1] - o.min[1],
-                                    color="0.4", alpha=0.8, lw=0))
-            corners = np.array([[o.min[0], o.min[1]], [o.min[0], o.max[1]],
-                                [o.max[0], o.min[1]], [o.max[0], o.max[1]]])
+            top.add_patch(
+                Rectangle(
+                    o.min[:2],
+                    o.max[0] - o.min[0],
+                    o.max[1] - o.min[1],
+                    color="0.4",
+                    alpha=0.8,
+                    lw=0,
+                )
+            )
+            corners = np.array(
+                [
+                    [o.min[0], o.min[1]],
+                    [o.min[0], o.max[1]],
+                    [o.max[0], o.min[1]],
+                    [o.max[0], o.max[1]],
+                ]
+            )
             proj = (corners - s0[:2]) @ e
             lo, hi = proj.min(), proj.max()
             z0, z1 = o.min[2], o.max[2]

@@ -12,7 +12,6 @@ import numpy as np
 
 from uav_spline_env.bspline import (
     Spline,
-    basis_matrices,
     chord_knots,
     clamp,
     fit_control_points,
@@ -146,8 +145,7 @@ class Problem:
         """Control points by the pinned least-squares fit, ``(q,) -> (n, 3)`` or
         ``(P, q) -> (P, n, 3)``. Interior knots must already be repaired."""
         knots = self.full_knots(interior)
-        B = basis_matrices(knots, self.params, self.degree)[0]
-        return fit_control_points(knots, self.params, self.waypoints, self.degree, basis=B)
+        return fit_control_points(knots, self.params, self.waypoints, self.degree)
 
     def spline_from_knots(self, interior: np.ndarray) -> Spline:
         """The pinned least-squares spline for one interior knot vector."""

@@ -73,8 +73,10 @@ class Solution:
             "degree": int(self.spline.degree),
             "knots": [float(v) for v in self.spline.knots],
             "control_points": [[float(v) for v in p] for p in self.spline.control_points],
-            "metrics": {k: (bool(v) if isinstance(v, bool | np.bool_) else float(v))
-                        for k, v in metrics.items()},
+            "metrics": {
+                k: (bool(v) if isinstance(v, bool | np.bool_) else float(v))
+                for k, v in metrics.items()
+            },
             "cost": {
                 "total": float(self.evaluation.total),
                 "terms": {k: float(v) for k, v in self.evaluation.terms.items()},
@@ -94,8 +96,9 @@ class Solution:
             terms={k: float(v) for k, v in data["cost"]["terms"].items()},
             metrics=metrics,
         )
-        spline = Spline(np.array(data["knots"]), np.array(data["control_points"]),
-                        int(data["degree"]))
+        spline = Spline(
+            np.array(data["knots"]), np.array(data["control_points"]), int(data["degree"])
+        )
         return cls(
             scenario=data["scenario"],
             method=data["method"],

@@ -85,9 +85,11 @@ class Scenario:
     obstacles: tuple[Obstacle, ...] = ()
     waypoints: tuple[tuple[float, float, float], ...] | None = None
     _field: ObstacleField = field(init=False, repr=False, compare=False)
+    _bounds: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_field", ObstacleField(self.obstacles))
+        object.__setattr__(self, "_bounds", np.asarray(self.bounds, dtype=float))
 
     @property
     def field(self) -> ObstacleField:
@@ -106,17 +108,18 @@ class Scenario:
     def bounds_distance(self, points: np.ndarray) -> np.ndarray:
         """Distance from each point to the airspace boundary, m, negative outside; ``(...,)``."""
         p = np.asarray(points, dtype=float)
-        b = self.bounds_array
+        b = self._bounds
         return np.minimum(p - b[:, 0], b[:, 1] - p).min(axis=-1)
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
         state.pop("_field", None)
+        state.pop("_bounds", None)
         return state
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        object.__setattr__(self, "_field", ObstacleField(self.obstacles))
+        self.__post_init__()
 
 
 class ObstacleField:
@@ -285,29 +288,26 @@ class ClearanceBand:
         extent = b[:2, 1] + reach - self.origin
         self.shape = tuple(int(v) for v in np.maximum(np.ceil(extent / cell), 1))
         nx, ny = self.shape
-        lo = self.origin + cell * np.stack(np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij"), -1)
+        lo = self.origin + cell * np.stack(
+            np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij"), -1
+        )
         lo = lo.reshape(-1, 2)
         hi = lo + cell
         # Horizontal distance from each cell rectangle to each footprint.
         cyl = _rect_gap(lo[:, None, :], hi[:, None, :], field.cyl_xy, field.cyl_xy) - field.cyl_r
         box = _rect_gap(
-            lo[:, None, :], hi[:, None, :], field.box_c[:, :2] - field.box_h[:, :2],
+            lo[:, None, :],
+            hi[:, None, :],
+            field.box_c[:, :2] - field.box_h[:, :2],
             field.box_c[:, :2] + field.box_h[:, :2],
         )
-        # Pad with a far-away dummy so every list has the same length.
-        far = 1e9
-        self.cyl = np.concatenate(
-            [np.c_[field.cyl_xy, field.cyl_r, field.cyl_zc, field.cyl_hz], [[far, far, 1.0, 0.0, 1.0]]]
+        self.cyl_cols = np.stack(
+            [field.cyl_xy[:, 0], field.cyl_xy[:, 1], field.cyl_r, field.cyl_zc, field.cyl_hz]
         )
-        self.box = np.concatenate(
-            [np.c_[field.box_c, field.box_h], [[far, far, far, 1.0, 1.0, 1.0]]]
-        )
-        # Parameters as rows, so a gather gives contiguous (n_params, M) arrays.
-        self.cyl_cols = np.ascontiguousarray(self.cyl.T)
-        self.box_cols = np.ascontiguousarray(self.box.T)
-        # (K, n_cells) candidate tables, padded with the dummy's index.
-        self.cyl_table = _lists(cyl <= reach, len(self.cyl) - 1).T.copy()
-        self.box_table = _lists(box <= reach, len(self.box) - 1).T.copy()
+        self.box_cols = np.ascontiguousarray(np.c_[field.box_c, field.box_h].T)
+        # Candidate lists per cell in compressed form: cell i owns entries start[i]:start[i+1].
+        self.cyl_start, self.cyl_index = _compressed(cyl <= reach)
+        self.box_start, self.box_index = _compressed(box <= reach)
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Banded least signed distance, shape ``points.shape[:-1]`` (see class notes)."""
@@ -315,44 +315,64 @@ class ClearanceBand:
         shape = p.shape[:-1]
         x, y, z = (np.ascontiguousarray(p[..., i]).ravel() for i in range(3))
         nx, ny = self.shape
-        ix = np.clip(((x - self.origin[0]) * (1.0 / self.cell)).astype(np.intp), 0, nx - 1)
-        iy = np.clip(((y - self.origin[1]) * (1.0 / self.cell)).astype(np.intp), 0, ny - 1)
-        cell = ix * ny + iy
+        # Clamp in float before the cast (np.clip is slow on small arrays).
+        fx = np.minimum(np.maximum((x - self.origin[0]) * (1.0 / self.cell), 0.0), nx - 1)
+        fy = np.minimum(np.maximum((y - self.origin[1]) * (1.0 / self.cell), 0.0), ny - 1)
+        cell = fx.astype(np.intp) * ny + fy.astype(np.intp)
         best = np.full(x.shape, np.inf)
-        # Candidates along axis 0 (K, M): reductions over K become elementwise minima.
-        for kk in range(self.cyl_table.shape[0]):
-            cx, cy, r, zc, hz = np.take(self.cyl_cols, self.cyl_table[kk, cell], axis=1)
-            dr = np.hypot(x - cx, y - cy) - r
-            dz = np.abs(z - zc) - hz
+        # Only (point, candidate) pairs that exist are computed: most cells are empty.
+        pt, j, has, seg = _pairs(cell, self.cyl_start, self.cyl_index)
+        if len(pt):
+            cx, cy, r, zc, hz = np.take(self.cyl_cols, j, axis=1)
+            xp, yp, zp = x[pt], y[pt], z[pt]
+            dr = np.hypot(xp - cx, yp - cy) - r
+            dz = np.abs(zp - zc) - hz
             d = np.hypot(np.maximum(dr, 0.0), np.maximum(dz, 0.0)) + np.minimum(
                 np.maximum(dr, dz), 0.0
             )
-            np.minimum(best, d, out=best)
-        for kk in range(self.box_table.shape[0]):
-            cx, cy, cz, hx, hy, hz = np.take(self.box_cols, self.box_table[kk, cell], axis=1)
-            qx = np.abs(x - cx) - hx
-            qy = np.abs(y - cy) - hy
-            qz = np.abs(z - cz) - hz
+            best[has] = np.minimum(best[has], np.minimum.reduceat(d, seg))
+        pt, j, has, seg = _pairs(cell, self.box_start, self.box_index)
+        if len(pt):
+            cx, cy, cz, hx, hy, hz = np.take(self.box_cols, j, axis=1)
+            qx = np.abs(x[pt] - cx) - hx
+            qy = np.abs(y[pt] - cy) - hy
+            qz = np.abs(z[pt] - cz) - hz
             out = np.sqrt(
                 np.maximum(qx, 0.0) ** 2 + np.maximum(qy, 0.0) ** 2 + np.maximum(qz, 0.0) ** 2
             )
             d = out + np.minimum(np.maximum(np.maximum(qx, qy), qz), 0.0)
-            np.minimum(best, d, out=best)
+            best[has] = np.minimum(best[has], np.minimum.reduceat(d, seg))
         return best.reshape(shape)
+
+
+def _compressed(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Row-compressed True columns of ``mask``: ``(start (rows + 1,), index (nnz,))``."""
+    rows, cols = np.nonzero(mask)
+    start = np.zeros(mask.shape[0] + 1, dtype=np.intp)
+    np.cumsum(np.bincount(rows, minlength=mask.shape[0]), out=start[1:])
+    return start, cols.astype(np.intp)
+
+
+def _pairs(
+    cell: np.ndarray, start: np.ndarray, index: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Every (point, candidate) pair for points in ``cell``, grouped by point.
+
+    Returns the point of each pair, its obstacle index, the points that have candidates
+    and where each such point's run of pairs starts (for ``np.minimum.reduceat``).
+    """
+    lo = start[cell]
+    cnt = start[cell + 1] - lo
+    run_start = np.cumsum(cnt) - cnt
+    total = int(run_start[-1] + cnt[-1]) if len(cnt) else 0
+    has = cnt > 0
+    pt = np.repeat(np.arange(len(cell)), cnt)
+    # Position of each pair inside its point's run, added to the run's start in `index`.
+    offset = np.arange(total) - np.repeat(run_start, cnt)
+    return pt, index[np.repeat(lo, cnt) + offset], has, run_start[has]
 
 
 def _rect_gap(lo: np.ndarray, hi: np.ndarray, olo: np.ndarray, ohi: np.ndarray) -> np.ndarray:
     """Distance between axis-aligned rectangles ``[lo, hi]`` and ``[olo, ohi]`` (0 if they meet)."""
     gap = np.maximum(np.maximum(olo - hi, lo - ohi), 0.0)
     return np.sqrt((gap * gap).sum(axis=-1))
-
-
-def _lists(mask: np.ndarray, pad: int) -> np.ndarray:
-    """Per-row indices of True columns, padded with ``pad`` to the longest row: ``(rows, K)``."""
-    counts = mask.sum(axis=1)
-    K = int(counts.max()) if mask.size else 0
-    table = np.full((mask.shape[0], K), pad, dtype=np.intp)
-    rows, cols = np.nonzero(mask)
-    slot = np.arange(len(rows)) - np.repeat(np.cumsum(counts) - counts, counts)
-    table[rows, slot] = cols
-    return table

@@ -1,0 +1,42 @@
+"""Fixed-rule solvers return valid, honest solutions."""
+
+import numpy as np
+import pytest
+
+from agents.registry import available_methods, make_solver
+from uav_spline_env.problem import Problem
+from uav_spline_env.scenarios import suite
+
+
+@pytest.fixture(scope="module")
+def problems():
+    return [Problem.from_scenario(s) for s in suite("default")]
+
+
+def test_registry_knows_the_baselines():
+    assert {"polyline", "uniform", "chord", "fitpack"} <= set(available_methods())
+    with pytest.raises(KeyError, match="unknown method"):
+        make_solver("nope")
+
+
+@pytest.mark.parametrize("method", ["polyline", "uniform", "chord", "fitpack"])
+def test_baselines_pin_the_ends_and_report_honestly(problems, method):
+    solver = make_solver(method)
+    for pb in problems:
+        sol = solver.solve(pb, seed=0)
+        s = sol.spline
+        np.testing.assert_allclose(
+            s(np.array([0.0, 1.0])), [pb.scenario.start, pb.scenario.goal], atol=1e-9
+        )
+        m = sol.evaluation.metrics
+        assert m.collision_free == (m.min_clearance_m >= pb.scenario.buffer)
+        assert sol.compute_time_s >= 0 and sol.method == method
+        if method == "polyline":
+            assert m.collision_free, pb.scenario.name
+
+
+def test_plain_fits_cut_corners_and_say_so(problems):
+    # The planner's track hugs obstacles; least-squares fits that ignore them collide
+    # somewhere in the default suite, and the solutions must show it.
+    flags = [make_solver("chord").solve(pb).evaluation.metrics.collision_free for pb in problems]
+    assert not all(flags)

@@ -1,0 +1,83 @@
+"""`uav-spline smooth` and `uav-spline scenario`: outputs, exit codes and messages."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy.interpolate import BSpline
+
+from training.cli import main
+from uav_spline_env.io import load_scenario, save_scenario, scenario_to_dict
+from uav_spline_env.scenarios import paper_like
+
+
+@pytest.fixture(scope="module")
+def scenario_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("sc") / "p.json"
+    save_scenario(paper_like(4), path)
+    return path
+
+
+@pytest.mark.parametrize("method", ["polyline", "uniform", "chord", "fitpack"])
+def test_smooth_writes_a_solution_that_scipy_reproduces(scenario_file, tmp_path, method, capsys):
+    out = tmp_path / "sol.json"
+    assert main(["smooth", str(scenario_file), "--method", method, "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "collision_free=" in text and "J =" in text
+    sol = json.loads(out.read_text())
+    assert sol["method"] == method and sol["scenario"] == "paper-like-04"
+    spline = BSpline(np.array(sol["knots"]), np.array(sol["control_points"]), sol["degree"])
+    sc = load_scenario(scenario_file)
+    X = spline(np.linspace(0, 1, 20001))
+    np.testing.assert_allclose(X[0], sc.start, atol=1e-9)
+    np.testing.assert_allclose(X[-1], sc.goal, atol=1e-9)
+    L = np.linalg.norm(np.diff(X, axis=0), axis=1).sum()
+    assert sol["metrics"]["length_m"] == pytest.approx(L, rel=1e-3)
+    clearance = sc.signed_distance(X).min()
+    assert abs(sol["metrics"]["min_clearance_m"] - clearance) < 0.5
+    assert sol["metrics"]["collision_free"] == bool(sol["metrics"]["min_clearance_m"] >= sc.buffer)
+    assert set(sol["cost"]["terms"]) == {
+        "data",
+        "curvature",
+        "dynamics",
+        "length",
+        "knots",
+        "obstacle",
+    }
+
+
+def test_bad_box_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys):
+    d = scenario_to_dict(paper_like(1))
+    d["obstacles"].append({"type": "box", "min": [500, 500, 0], "max": [400, 600, 100]})
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(d))
+    out = tmp_path / "sol.json"
+    assert main(["smooth", str(bad), "--method", "chord", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "bad.json" in err and "obstacles[" in err and "max" in err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["smooth", "missing.json", "--out", "x.json"], "missing.json"),
+        (["smooth", "{sc}", "--method", "nope", "--out", "x.json"], "unknown method"),
+    ],
+)
+def test_user_errors_exit_2(args, needle, scenario_file, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    args = [a.format(sc=scenario_file) for a in args]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err
+    assert not (tmp_path / "x.json").exists()
+
+
+def test_scenario_suite_files_round_trip(tmp_path, capsys):
+    assert main(["scenario", "--suite", "paper5", "--out", str(tmp_path)]) == 0
+    files = sorted(tmp_path.glob("*.json"))
+    assert [f.stem for f in files] == [f"paper-like-0{i}" for i in range(1, 6)]
+    assert load_scenario(files[0]) == paper_like(1)
+    assert main(["scenario", "--suite", "nope", "--out", str(tmp_path)]) == 2

@@ -1,0 +1,161 @@
+"""B-spline core against scipy.interpolate, the oracle."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.interpolate import BSpline, make_lsq_spline
+
+from uav_spline_env.bspline import (
+    Spline,
+    basis_matrices,
+    chord_knots,
+    clamp,
+    evaluate_batch,
+    fit_control_points,
+    parameterize,
+    repair_knots,
+    uniform_knots,
+)
+
+
+def _random_knots(rng, P, q, degree=3):
+    return clamp(repair_knots(rng.uniform(0, 1, (P, q)), 0.2 / (q + 1)), degree)
+
+
+@pytest.mark.parametrize("degree", [1, 2, 3, 5])
+def test_basis_matrices_match_scipy(degree):
+    rng = np.random.default_rng(degree)
+    t = _random_knots(rng, 1, 9, degree)[0]
+    n = len(t) - degree - 1
+    c = rng.normal(size=(n, 3))
+    u = np.r_[0.0, np.sort(rng.uniform(0, 1, 200)), 1.0, t[degree + 1 : n]]
+    mats = basis_matrices(t, u, degree, degree)
+    ref = BSpline(t, c, degree)
+    for d, B in enumerate(mats):
+        want = ref(u, nu=d)
+        np.testing.assert_allclose(B @ c, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+
+
+def test_batched_basis_and_evaluation_match_scipy():
+    rng = np.random.default_rng(0)
+    T = _random_knots(rng, 7, 10)
+    c = rng.normal(size=(7, 14, 3)) * 100
+    u = np.linspace(0, 1, 333)
+    mats = basis_matrices(T, u, 3, 3)
+    ev = evaluate_batch(T, c, u, 3, 3)
+    for i in range(7):
+        ref = BSpline(T[i], c[i], 3)
+        for d in range(4):
+            want = ref(u, nu=d)
+            tol = 1e-9 * np.abs(want).max()
+            np.testing.assert_allclose(mats[d][i] @ c[i], want, atol=tol)
+            np.testing.assert_allclose(ev[d][i], want, atol=tol)
+    # The single-spline path (scipy) and the batched path agree.
+    single = evaluate_batch(T[3], c[3], u, 3, 2)
+    for d in range(3):
+        np.testing.assert_allclose(single[d], ev[d][3], atol=1e-9 * np.abs(single[d]).max())
+
+
+def test_spline_call_and_to_scipy():
+    rng = np.random.default_rng(3)
+    t = _random_knots(rng, 1, 6)[0]
+    s = Spline(t, rng.normal(size=(10, 3)))
+    u = np.linspace(0, 1, 50)
+    np.testing.assert_allclose(s(u, 2), s.to_scipy()(u, nu=2), atol=1e-9)
+    assert len(s.interior_knots) == 6
+    with pytest.raises(ValueError, match="expected"):
+        Spline(t, np.zeros((9, 3)))
+
+
+def test_unpinned_fit_equals_make_lsq_spline():
+    rng = np.random.default_rng(4)
+    x = np.r_[0, np.sort(rng.uniform(0, 1, 58)), 1]
+    y = rng.normal(size=(60, 3))
+    t = _random_knots(rng, 1, 8)[0]
+    c = fit_control_points(t, x, y, pin_ends=False, regularization=0.0)
+    np.testing.assert_allclose(c, make_lsq_spline(x, y, t, 3).c, atol=1e-9)
+
+
+def test_pinned_fit_is_the_constrained_least_squares_solution():
+    rng = np.random.default_rng(5)
+    x = np.linspace(0, 1, 40)
+    y = np.cumsum(rng.normal(size=(40, 3)), axis=0)
+    t = _random_knots(rng, 1, 8)[0]
+    c = fit_control_points(t, x, y, regularization=0.0)
+    np.testing.assert_array_equal(c[0], y[0])
+    np.testing.assert_array_equal(c[-1], y[-1])
+    # Same as least squares on the interior columns with the ends moved to the right side.
+    B = BSpline.design_matrix(x, t, 3).toarray()
+    rhs = y - np.outer(B[:, 0], y[0]) - np.outer(B[:, -1], y[-1])
+    inner, *_ = np.linalg.lstsq(B[:, 1:-1], rhs, rcond=None)
+    np.testing.assert_allclose(c[1:-1], inner, atol=1e-8)
+    # When the data come from a spline with those ends, pinning changes nothing and
+    # make_lsq_spline finds the same curve.
+    c_true = rng.normal(size=(12, 3))
+    data = BSpline(t, c_true, 3)(x)
+    np.testing.assert_allclose(
+        fit_control_points(t, x, data, regularization=0.0), c_true, atol=1e-8
+    )
+    np.testing.assert_allclose(make_lsq_spline(x, data, t, 3).c, c_true, atol=1e-8)
+
+
+def test_batched_fit_equals_single_fits():
+    rng = np.random.default_rng(6)
+    x = np.linspace(0, 1, 30)
+    y = rng.normal(size=(30, 3))
+    T = _random_knots(rng, 5, 8)
+    batch = fit_control_points(T, x, y)
+    for i in range(5):
+        np.testing.assert_allclose(batch[i], fit_control_points(T[i], x, y), atol=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.floats(-2, 3, allow_nan=False), min_size=1, max_size=20),
+    st.floats(0.0, 0.9),
+)
+def test_repair_always_gives_valid_knots(values, frac):
+    q = len(values)
+    gap = frac / (q + 1)
+    k = repair_knots(np.array(values), gap)
+    full = np.r_[0.0, k, 1.0]
+    assert np.all(np.diff(full) >= gap - 1e-12)
+    # A valid vector is left alone.
+    np.testing.assert_allclose(repair_knots(k, gap), k, atol=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 100_000), st.integers(2, 80))
+def test_fit_never_singular_even_with_clustered_knots(seed, W):
+    rng = np.random.default_rng(seed)
+    q = 10
+    # Knots crammed into a tiny interval, data far fewer than control points at times.
+    interior = repair_knots(0.5 + rng.uniform(-1e-3, 1e-3, q), 1e-6)
+    x = np.linspace(0, 1, W)
+    y = rng.normal(size=(W, 3))
+    c = fit_control_points(clamp(interior), x, y)
+    assert np.isfinite(c).all()
+
+
+def test_parameterizations():
+    p = np.array([[0, 0, 0], [1, 0, 0], [1, 3, 0], [1, 3, 0], [5, 3, 0]], float)
+    np.testing.assert_allclose(parameterize(p, "chord"), [0, 1 / 8, 4 / 8, 4 / 8, 1])
+    np.testing.assert_allclose(parameterize(p, "uniform"), np.linspace(0, 1, 5))
+    c = parameterize(p, "centripetal")
+    np.testing.assert_allclose(c, np.cumsum([0, 1, np.sqrt(3), 0, 2]) / (3 + np.sqrt(3)))
+    with pytest.raises(ValueError, match="unknown"):
+        parameterize(p, "foo")
+
+
+def test_knot_rules():
+    np.testing.assert_allclose(uniform_knots(8), [0.2, 0.4, 0.6, 0.8])
+    u = np.linspace(0, 1, 41) ** 2
+    k = chord_knots(u, 14)
+    assert len(k) == 10 and np.all(np.diff(k) > 0)
+    # Piegl & Tiller eq. 9.69 with d = W / (n - p).
+    d = 41 / (14 - 3)
+    for j in range(1, 11):
+        i = int(j * d)
+        a = j * d - i
+        assert k[j - 1] == pytest.approx((1 - a) * u[i - 1] + a * u[i])

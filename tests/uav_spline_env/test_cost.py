@@ -1,0 +1,89 @@
+"""The cost J: batching, gradient, term behaviour."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from uav_spline_env.config import PRESETS, CostConfig, CostWeights, preset
+from uav_spline_env.cost import TERMS, cost, cost_and_gradient, gradient_bases, menger_curvature
+from uav_spline_env.problem import Problem
+
+
+def test_batched_cost_equals_one_by_one(paper_problem):
+    pb = paper_problem
+    rng = np.random.default_rng(0)
+    interior = pb.repair(pb.chord_knots() + rng.normal(0, 0.02, (16, pb.n_interior)))
+    batch, c = pb.cost_of_knots(interior)
+    for i in range(16):
+        one = pb.cost(pb.full_knots(interior[i]), pb.fit(interior[i]))
+        assert one.total[0] == pytest.approx(batch.total[i], rel=1e-9)
+        for name in TERMS:
+            assert one.terms[name][0] == pytest.approx(batch.terms[name][i], rel=1e-8, abs=1e-12)
+        np.testing.assert_allclose(c[i], pb.fit(interior[i]), atol=1e-9)
+
+
+@pytest.mark.parametrize("fixture", ["paper_problem", "wall_problem"])
+def test_gradient_matches_finite_differences(fixture, request):
+    pb: Problem = request.getfixturevalue(fixture)
+    knots = pb.full_knots(pb.chord_knots())
+    c = pb.fit(pb.chord_knots())
+    mats = gradient_bases(pb, knots)
+    J, g = cost_and_gradient(pb, knots, c, mats)
+    assert J == pytest.approx(pb.cost(knots, c).total[0], rel=1e-10)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        direction = rng.normal(size=c.shape)
+        eps = 1e-4
+        fd = (
+            cost_and_gradient(pb, knots, c + eps * direction, mats)[0]
+            - cost_and_gradient(pb, knots, c - eps * direction, mats)[0]
+        ) / (2 * eps)
+        assert (g * direction).sum() == pytest.approx(fd, rel=1e-4, abs=1e-6)
+
+
+def test_terms_are_nonnegative_and_weights_combine(paper_problem):
+    pb = paper_problem
+    knots = pb.full_knots(pb.chord_knots())
+    res = pb.cost(knots, pb.fit(pb.chord_knots()))
+    assert all(res.terms[t][0] >= 0 for t in TERMS)
+    w = pb.cost_config.weights
+    assert res.total[0] == pytest.approx(sum(getattr(w, t) * res.terms[t][0] for t in TERMS))
+    # Uniform knots have zero knot-regularity cost.
+    uk = pb.full_knots(pb.uniform_knots())
+    assert pb.cost(uk, pb.fit(pb.uniform_knots())).terms["knots"][0] == pytest.approx(
+        0.0, abs=1e-12
+    )
+
+
+def test_obstacle_term_vanishes_far_from_obstacles_and_grows_inside(paper_problem):
+    pb = paper_problem
+    s = pb.spline_from_knots(pb.chord_knots())
+    far = Problem(dataclasses.replace(pb.scenario, obstacles=()), pb.waypoints)
+    assert far.cost(s.knots, s.control_points).terms["obstacle"][0] == 0.0
+    near = pb.cost(s.knots, s.control_points).terms["obstacle"][0]
+    assert near > 0  # the chord fit of this scenario cuts into the margin band
+
+
+def test_polyline_curvature_is_menger():
+    p = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0]], float)
+    # Circle through the three points has radius sqrt(2)/2.
+    np.testing.assert_allclose(menger_curvature(p), [0, np.sqrt(2), 0])
+
+
+def test_polyline_cost_counts_its_corners(paper_problem):
+    pb = paper_problem
+    poly = pb.polyline()
+    res = cost(pb, poly.knots, poly.control_points, 1)
+    assert res.terms["data"][0] == pytest.approx(0.0, abs=1e-12)
+    assert res.terms["curvature"][0] > 0
+
+
+def test_presets_and_frozen_configs():
+    assert preset("surveillance").weights.data > CostWeights().data
+    assert preset("search_and_rescue").weights.length > CostWeights().length
+    assert set(PRESETS) >= {"default", "surveillance", "search_and_rescue"}
+    with pytest.raises(ValueError, match="unknown cost preset"):
+        preset("nope")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        CostConfig().n_samples = 3  # type: ignore[misc]

@@ -1,0 +1,62 @@
+"""Metrics agree with an independent recomputation from the spline alone."""
+
+import numpy as np
+import pytest
+from scipy.interpolate import BSpline
+
+from uav_spline_env.evaluation import evaluate
+from uav_spline_env.metrics import METRIC_SAMPLES, compute_metrics
+
+
+def _independent(scenario, spline, n=50_001):
+    bs = BSpline(spline.knots, spline.control_points, spline.degree)
+    u = np.linspace(0, 1, n)
+    X = bs(u)
+    L = np.linalg.norm(np.diff(X, axis=0), axis=1).sum()
+    d = scenario.signed_distance(X).min()
+    if spline.degree >= 2:
+        V, A = bs(u, 1), bs(u, 2)
+        kappa = (np.linalg.norm(np.cross(V, A), axis=1) / np.linalg.norm(V, axis=1) ** 3).max()
+    else:
+        kappa = None
+    direct = np.linalg.norm(np.subtract(scenario.goal, scenario.start))
+    return L, L / direct, kappa, d
+
+
+@pytest.mark.parametrize("fixture", ["paper_problem", "wall_problem"])
+def test_metrics_match_independent_recomputation(fixture, request):
+    pb = request.getfixturevalue(fixture)
+    for spline in (pb.spline_from_knots(pb.chord_knots()), pb.polyline()):
+        m = compute_metrics(pb.scenario, spline, pb.cost_config.limits)
+        L, sr, kappa, d = _independent(pb.scenario, spline)
+        assert m.length_m == pytest.approx(L, rel=1e-4)
+        assert m.straightness_ratio == pytest.approx(sr, rel=1e-4)
+        assert abs(m.min_clearance_m - d) < 0.05
+        assert m.min_clearance_m <= d + 1e-9  # refined minimum is never above the sampled one
+        assert m.collision_free == (m.min_clearance_m >= pb.scenario.buffer)
+        if kappa is not None:
+            assert m.max_curvature_per_m == pytest.approx(kappa, rel=0.01)
+
+
+def test_polyline_is_collision_free_and_exact(paper_problem):
+    pb = paper_problem
+    ev = evaluate(pb, pb.polyline())
+    assert ev.metrics.collision_free
+    assert ev.metrics.length_m == pytest.approx(pb.raw_length_m, rel=1e-9)
+    assert ev.metrics.inside_bounds
+
+
+def test_sampling_density_is_converged(paper_problem):
+    import uav_spline_env.metrics as metrics
+
+    pb = paper_problem
+    spline = pb.spline_from_knots(pb.chord_knots())
+    base = compute_metrics(pb.scenario, spline, pb.cost_config.limits)
+    old = metrics.METRIC_SAMPLES
+    try:
+        metrics.METRIC_SAMPLES = 4 * METRIC_SAMPLES
+        fine = compute_metrics(pb.scenario, spline, pb.cost_config.limits)
+    finally:
+        metrics.METRIC_SAMPLES = old
+    assert base.max_curvature_per_m == pytest.approx(fine.max_curvature_per_m, rel=0.01)
+    assert base.length_m == pytest.approx(fine.length_m, rel=1e-6)
