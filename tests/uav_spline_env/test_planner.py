@@ -1,0 +1,388 @@
+"""Tests of the Baseline Polyline planner (uav_spline_env.planner)."""
+
+from __future__ import annotations
+
+import itertools
+import logging
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from uav_spline_env import planner
+from uav_spline_env.planner import PlannerConfig, PlanningError, plan_path, raw_waypoints
+from uav_spline_env.world import Box, Cylinder, Obstacle, Scenario
+
+BOUNDS = ((0.0, 2000.0), (0.0, 2000.0), (0.0, 500.0))
+START = (0.0, 0.0, 20.0)
+GOAL = (2000.0, 1800.0, 200.0)
+NO_CACHE = PlannerConfig(use_cache=False)
+
+
+@pytest.fixture(autouse=True)
+def _isolated_cache(tmp_path, monkeypatch):
+    """Point the disk cache at a fresh temporary directory and empty the memory cache."""
+    monkeypatch.setenv(planner.CACHE_ENV_VAR, str(tmp_path / "plans"))
+    planner.clear_memory_cache()
+    yield
+    planner.clear_memory_cache()
+
+
+def make(obstacles, name="t", **kw) -> Scenario:
+    args = dict(name=name, bounds=BOUNDS, start=START, goal=GOAL, buffer=5.0)
+    args.update(kw)
+    return Scenario(obstacles=tuple(obstacles), **args)
+
+
+def dense_points(path: np.ndarray, spacing: float = 0.25) -> np.ndarray:
+    """Points along every segment of ``path`` at most ``spacing`` m apart, ends included."""
+    out = []
+    for a, b in itertools.pairwise(path):
+        n = int(np.ceil(np.linalg.norm(b - a) / spacing)) + 1
+        out.append(a + np.linspace(0.0, 1.0, n)[:, None] * (b - a))
+    return np.concatenate(out)
+
+
+def assert_valid(scenario: Scenario, path: np.ndarray, max_spacing: float = 100.0) -> None:
+    assert path.ndim == 2 and path.shape[1] == 3 and path.shape[0] >= 2
+    assert path.dtype == np.float64
+    assert np.array_equal(path[0], np.asarray(scenario.start, dtype=float))
+    assert np.array_equal(path[-1], np.asarray(scenario.goal, dtype=float))
+    pts = dense_points(path)
+    assert scenario.signed_distance(pts).min() >= scenario.buffer
+    assert scenario.bounds_distance(pts).min() >= 0.0
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    assert seg.min() > 0.0
+    assert seg.max() <= max_spacing + 1e-9
+
+
+def random_scenario(seed: int) -> Scenario:
+    """10-40 cylinders/boxes biased toward the start-goal line, some thin; start/goal clear."""
+    rng = np.random.default_rng(seed)
+    start, goal = np.asarray(START), np.asarray(GOAL)
+    direction = (goal - start)[:2] / np.linalg.norm((goal - start)[:2])
+    normal = np.array([-direction[1], direction[0]])
+    obstacles: list[Obstacle] = []
+    n_target = int(rng.integers(10, 41))
+    while len(obstacles) < n_target:
+        if rng.random() < 0.7:
+            t = rng.uniform(0.05, 0.95)
+            xy = start[:2] + t * (goal - start)[:2] + rng.uniform(-200, 200) * normal
+        else:
+            xy = rng.uniform(0, 2000, size=2)
+        top = float(rng.uniform(30, 450))
+        if rng.random() < 0.5:
+            radius = float(rng.uniform(1, 8) if rng.random() < 0.3 else rng.uniform(10, 80))
+            o: Obstacle = Cylinder(center=(float(xy[0]), float(xy[1])), radius=radius, z=(0.0, top))
+        else:
+            half = rng.uniform(5, 120, size=2)
+            z0 = 0.0 if rng.random() < 0.8 else float(rng.uniform(0, top - 10))
+            o = Box(
+                min=(float(xy[0] - half[0]), float(xy[1] - half[1]), z0),
+                max=(float(xy[0] + half[0]), float(xy[1] + half[1]), top),
+            )
+        if make([o]).signed_distance(np.array([START, GOAL])).min() > 8.0:
+            obstacles.append(o)
+    return make(obstacles, name=f"random-{seed}")
+
+
+def wall_with_gap(gap_x0: float, gap_width: float, y0: float = 900.0, thickness: float = 20.0):
+    """A wall across the whole airspace (x and z) at ``y0``, with a full-height slot."""
+    return [
+        Box(min=(0.0, y0, 0.0), max=(gap_x0, y0 + thickness, 500.0)),
+        Box(min=(gap_x0 + gap_width, y0, 0.0), max=(2000.0, y0 + thickness, 500.0)),
+    ]
+
+
+def crossings(path: np.ndarray, y: float) -> np.ndarray:
+    """x of each point where the polyline crosses the plane ``y``."""
+    xs = []
+    for a, b in itertools.pairwise(path):
+        if (a[1] - y) * (b[1] - y) <= 0 and a[1] != b[1]:
+            t = (y - a[1]) / (b[1] - a[1])
+            xs.append(a[0] + t * (b[0] - a[0]))
+    return np.asarray(xs)
+
+
+# ------------------------------------------------------------------------------------------
+
+
+def test_empty_airspace_endpoints_and_density():
+    s = make([])
+    path = plan_path(s, NO_CACHE)
+    assert_valid(s, path)
+    assert 20 <= len(path) <= 60
+
+
+def test_paper_like_obstacles():
+    s = make(
+        [
+            Cylinder(center=(500.0, 500.0), radius=40.0, z=(0.0, 300.0)),
+            Box(min=(900.0, 700.0, 0.0), max=(1100.0, 1000.0, 350.0)),
+            Cylinder(center=(1500.0, 1350.0), radius=60.0, z=(0.0, 450.0)),
+        ]
+    )
+    path = plan_path(s, NO_CACHE)
+    assert_valid(s, path)
+    assert 20 <= len(path) <= 60
+
+
+@settings(
+    max_examples=25,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
+@given(seed=st.integers(min_value=0, max_value=10_000))
+def test_random_scenarios_keep_buffer(seed):
+    s = random_scenario(seed)
+    path = plan_path(s, NO_CACHE)
+    assert_valid(s, path)
+
+
+@pytest.mark.parametrize(("gap_x0", "gap_width"), [(1000.0, 40.0), (1013.7, 40.0), (600.0, 35.0)])
+def test_wall_gap_is_used(gap_x0, gap_width):
+    s = make(wall_with_gap(gap_x0, gap_width))
+    path = plan_path(s, NO_CACHE)
+    assert_valid(s, path)
+    xs = crossings(path, 910.0)
+    assert len(xs) >= 1
+    assert np.all((xs > gap_x0 + 5.0) & (xs < gap_x0 + gap_width - 5.0))
+
+
+def test_narrow_gap_needs_finer_grid(caplog):
+    # Free centres in the 30 m slot must lie in [1010.5, 1029.5]: none at pitch 20 (centres
+    # 10, 30, ...), so the planner has to retry at 10 m.
+    s = make(wall_with_gap(1005.0, 30.0))
+    with caplog.at_level(logging.INFO, logger=planner.__name__):
+        path = plan_path(s, NO_CACHE)
+    assert_valid(s, path)
+    assert "no path at resolution 20 m" in caplog.text
+    xs = crossings(path, 910.0)
+    assert np.all((xs > 1010.0) & (xs < 1030.0))
+
+
+def test_forest_of_thin_cylinders():
+    rng = np.random.default_rng(3)
+    obstacles = [
+        Cylinder(center=(x + rng.uniform(-3, 3), y + rng.uniform(-3, 3)), radius=2.0, z=(0, 500))
+        for x in np.arange(400.0, 1600.0, 30.0)
+        for y in np.arange(400.0, 1600.0, 30.0)
+    ]
+    s = make(obstacles)
+    assert_valid(s, plan_path(s, NO_CACHE))
+
+
+def test_dense_boxes_with_narrow_streets():
+    # 60 m blocks, 30 m streets, full height: the path must run along the streets.
+    obstacles = [
+        Box(min=(x, y, 0.0), max=(x + 60.0, y + 60.0, 500.0))
+        for x in np.arange(300.0, 1500.0, 90.0)
+        for y in np.arange(300.0, 1500.0, 90.0)
+    ]
+    s = make(obstacles)
+    assert_valid(s, plan_path(s, NO_CACHE))
+
+
+def test_enclosed_start_raises():
+    # Walls at x = 50..60 and y = 50..60 and a roof at z = 60..70 box in the corner start.
+    s = make(
+        [
+            Box(min=(50.0, 0.0, 0.0), max=(60.0, 60.0, 500.0)),
+            Box(min=(0.0, 50.0, 0.0), max=(60.0, 60.0, 500.0)),
+            Box(min=(0.0, 0.0, 60.0), max=(60.0, 60.0, 70.0)),
+        ]
+    )
+    with pytest.raises(PlanningError, match="no collision-free path from start to goal"):
+        plan_path(s, NO_CACHE)
+
+
+def test_start_inside_buffer_raises():
+    s = make([Cylinder(center=(3.0, 0.0), radius=1.0, z=(0.0, 100.0))])
+    with pytest.raises(PlanningError, match="start .* clearance"):
+        plan_path(s, NO_CACHE)
+
+
+def test_goal_outside_bounds_raises():
+    s = make([], goal=(2100.0, 1800.0, 200.0))
+    with pytest.raises(PlanningError, match="goal .* outside"):
+        plan_path(s, NO_CACHE)
+
+
+def test_deterministic():
+    s = random_scenario(7)
+    a = plan_path(s, NO_CACHE)
+    b = plan_path(s, NO_CACHE)
+    assert np.array_equal(a, b)
+
+
+def test_jagged_not_shortcut():
+    # Grid vertices (all rows but start and goal, before splitting) never continue straight.
+    s = random_scenario(11)
+    path = plan_path(s, PlannerConfig(use_cache=False, max_spacing_m=1e6))
+    inner = path[1:-1]
+    for a, b, c in zip(inner[:-2], inner[1:-1], inner[2:], strict=True):
+        assert np.linalg.norm(np.cross(b - a, c - b)) > 1e-6
+    # And the track is not the straight line: it has several direction changes.
+    assert len(path) >= 4
+
+
+def test_splits_long_segments():
+    s = make([])
+    for spacing in (50.0, 100.0, 300.0):
+        path = plan_path(s, PlannerConfig(use_cache=False, max_spacing_m=spacing))
+        assert_valid(s, path, max_spacing=spacing)
+
+
+def test_memory_cache_hit_does_not_replan(monkeypatch):
+    s = random_scenario(5)
+    calls = []
+    real = planner._astar
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(planner, "_astar", counting)
+    first = raw_waypoints(s)
+    assert len(calls) == 1
+    second = raw_waypoints(s)
+    assert len(calls) == 1
+    assert np.array_equal(first, second)
+    second[0] = 99.0  # the caller's copy: the cache is not affected
+    assert np.array_equal(raw_waypoints(s), first)
+
+
+def test_disk_cache_hit_does_not_replan(monkeypatch, tmp_path):
+    s = random_scenario(6)
+    first = plan_path(s)
+    files = list((tmp_path / "plans").glob("*.npy"))
+    assert len(files) == 1
+    assert not list((tmp_path / "plans").glob("*.tmp"))
+    planner.clear_memory_cache()
+
+    def fail(*args, **kwargs):
+        raise AssertionError("replanned despite a disk-cache entry")
+
+    monkeypatch.setattr(planner, "_astar", fail)
+    renamed = Scenario(
+        name="another-name",
+        bounds=s.bounds,
+        start=s.start,
+        goal=s.goal,
+        buffer=s.buffer,
+        obstacles=s.obstacles,
+    )
+    assert np.array_equal(plan_path(renamed), first)
+
+
+def test_cache_key_depends_on_content_and_config():
+    s = random_scenario(8)
+    key = planner.cache_key(s, PlannerConfig())
+    assert key == planner.cache_key(random_scenario(8), PlannerConfig(cache_dir="/elsewhere"))
+    assert key != planner.cache_key(s, PlannerConfig(resolution_m=10.0))
+    moved = make(s.obstacles, goal=(2000.0, 1800.0, 210.0))
+    assert key != planner.cache_key(moved, PlannerConfig())
+    assert key != planner.cache_key(make(s.obstacles[1:]), PlannerConfig())
+
+
+def test_uncreatable_cache_dir_disables_disk_cache(monkeypatch, tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    monkeypatch.setenv(planner.CACHE_ENV_VAR, str(blocker / "plans"))
+    s = make([])
+    path = plan_path(s)
+    assert_valid(s, path)
+
+
+def test_corrupt_cache_file_is_ignored(tmp_path):
+    s = make([])
+    key = planner.cache_key(s, PlannerConfig())
+    (tmp_path / "plans").mkdir()
+    (tmp_path / "plans" / f"{key}.npy").write_bytes(b"not a numpy file")
+    assert_valid(s, plan_path(s))
+
+
+def test_raw_waypoints_returns_scenario_track(monkeypatch):
+    track = ((0.0, 0.0, 20.0), (1000.0, 1000.0, 150.0), (2000.0, 1800.0, 200.0))
+    s = make([Cylinder(center=(1000.0, 1000.0), radius=50.0, z=(0.0, 100.0))], waypoints=track)
+
+    def fail(*args, **kwargs):
+        raise AssertionError("planned although the scenario has waypoints")
+
+    monkeypatch.setattr(planner, "_plan_uncached", fail)
+    out = raw_waypoints(s)
+    assert out.shape == (3, 3)
+    assert np.array_equal(out, np.asarray(track))
+
+
+def test_raw_waypoints_plans_without_track():
+    s = random_scenario(9)
+    assert np.array_equal(raw_waypoints(s), plan_path(s, NO_CACHE))
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="resolution_m"):
+        PlannerConfig(resolution_m=0.0)
+    with pytest.raises(ValueError, match="margin_m"):
+        PlannerConfig(margin_m=-1.0)
+
+
+def test_edge_classification_against_dense_sampling():
+    """Every edge between free cells is blocked iff it really comes closer than the buffer.
+
+    Sound: no kept edge has a sample closer than ``buffer``. Complete up to the check
+    resolution: every edge keeping ``buffer + edge_check_m / 2`` (plus the sampling slack) is
+    kept.
+    """
+    rng = np.random.default_rng(1)
+    bounds = ((0.0, 200.0), (0.0, 200.0), (0.0, 100.0))
+    obstacles: list[Obstacle] = [
+        Box(min=(40.0, 40.0, 0.0), max=(80.0, 70.0, 60.0)),
+        Box(min=(100.0, 20.0, 30.0), max=(130.0, 180.0, 45.0)),
+        Cylinder(center=(150.0, 150.0), radius=12.0, z=(10.0, 90.0)),
+        Cylinder(center=(60.0, 140.0), radius=2.5, z=(0.0, 100.0)),
+        Box(min=(-20.0, 90.0, 0.0), max=(20.0, 110.0, 120.0)),  # sticks out of the bounds
+    ]
+    for _ in range(6):
+        c = rng.uniform(0, 200, size=3)
+        h = rng.uniform(2, 15, size=3)
+        obstacles.append(Box(min=tuple(c - h), max=tuple(c + h)))
+    s = Scenario(
+        name="edges",
+        bounds=bounds,
+        start=(0.0, 0.0, 5.0),
+        goal=(200.0, 200.0, 95.0),
+        buffer=5.0,
+        obstacles=tuple(obstacles),
+    )
+    config = PlannerConfig()
+    pitch = 7.0
+    grid = planner._build_grid(s, pitch, s.buffer + config.margin_m, config.edge_check_m)
+    free = grid.free.reshape(grid.shape)
+    blocked = grid.blocked.reshape(grid.shape)
+    cells = np.argwhere(free)
+    spacing = 0.1
+    t = np.linspace(0.0, 1.0, int(np.ceil(pitch * np.sqrt(3) / spacing)) + 1)
+    n_checked = n_blocked = 0
+    for d, n, back in planner._HALF_STEPS:
+        v = cells + np.asarray(d)
+        ok = free[v[:, 0], v[:, 1], v[:, 2]]
+        u, v = cells[ok], v[ok]
+        p0 = np.stack([grid.axes[a][u[:, a]] for a in range(3)], axis=-1)
+        p1 = np.stack([grid.axes[a][v[:, a]] for a in range(3)], axis=-1)
+        is_blocked = (blocked[u[:, 0], u[:, 1], u[:, 2]] >> n) & 1 == 1
+        # Both directions of an edge agree.
+        assert np.array_equal(is_blocked, (blocked[v[:, 0], v[:, 1], v[:, 2]] >> back) & 1 == 1)
+        # Edges the plain Lipschitz bound already clears must be kept; sample the rest.
+        c0, c1 = s.signed_distance(p0), s.signed_distance(p1)
+        easy = (c0 + c1 - np.linalg.norm(p1 - p0, axis=1)) / 2 >= s.buffer + 1e-6
+        assert not is_blocked[easy].any()
+        hard = ~easy
+        pts = p0[hard, None, :] + t[None, :, None] * (p1 - p0)[hard, None, :]
+        truth = s.signed_distance(pts).min(axis=1)
+        assert np.all(truth[~is_blocked[hard]] >= s.buffer)
+        assert np.all(truth[is_blocked[hard]] < s.buffer + config.edge_check_m / 2 + spacing)
+        n_checked += int(hard.sum())
+        n_blocked += int(is_blocked.sum())
+    assert n_checked > 1000 and n_blocked > 100  # the scene really exercises the checks

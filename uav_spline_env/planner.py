@@ -1,0 +1,836 @@
+"""Baseline Polyline: a deterministic raw global planner (3D grid A*) for one scenario.
+
+The planner returns a jagged, collision-free polyline from ``scenario.start`` to
+``scenario.goal``, the raw track that the smoothers start from. It works in five steps:
+
+1. **Grid.** Cell centres of a regular grid of pitch ``resolution_m`` inside the airspace
+   bounds. Each cell gets its clearance, the exact signed distance of its centre to the
+   nearest obstacle surface (:class:`ObstacleField`), stored up to a cap of
+   ``buffer + margin + 3 * resolution`` (a lower bound beyond it). It is computed vectorised,
+   obstacle by obstacle, on the block of cells within reach of that obstacle. A cell is *free*
+   when its clearance is at least ``buffer + margin_m``.
+2. **Edge safety.** Every edge between two free neighbour cells is classified before the
+   search, obstacle by obstacle and vectorised over the block. Each obstacle's signed distance
+   ``f`` is convex (the obstacles are convex) and 1-Lipschitz, so on an edge of length ``l``
+   ``f >= (f(u) + f(v) - l) / 2``, and ``f`` also lies above the secants through the
+   neighbouring grid points on the same grid line, extended over the edge. An edge whose bound
+   is ``>= buffer`` for every obstacle is certainly safe (this covers e.g. every edge parallel
+   to a wall face, however narrow the gap). The remaining edges are checked exactly against
+   that obstacle by bisection: midpoint distances are computed and the halves re-tested until
+   every piece passes the Lipschitz bound (safe), a point has ``f < buffer`` (unsafe), or a
+   piece shorter than ``edge_check_m`` is still undecided (unsafe). So every edge keeping
+   ``>= buffer + edge_check_m / 2`` is accepted, and none with a point closer than ``buffer``.
+   Unsafe edges are stored as bits per cell.
+3. **Search.** A* over free cells and safe edges, 26-connected, edge cost = Euclidean length
+   (m), Euclidean heuristic (consistent, so the path is a shortest one on the grid graph), ties
+   broken by smaller heuristic, then smaller flat cell index. The exact start and goal are
+   linked to free cells within ``connect_radius_cells`` pitches by segments checked the same
+   way (against all obstacles).
+4. **Retry.** With no path at ``resolution_m``, the search is repeated at half the pitch, down
+   to ``min_resolution_m``; then :class:`PlanningError` is raised.
+5. **Waypoints.** Intermediate collinear grid vertices are removed (direction changes are
+   kept; no line-of-sight shortcutting, no smoothing), then segments longer than
+   ``max_spacing_m`` are split into equal pieces.
+
+Because the airspace is a box (convex) and all vertices lie inside it, every segment does too.
+Results are cached by scenario content (not name): in memory and on disk, see
+:func:`plan_path`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import heapq
+import itertools
+import json
+import logging
+import math
+import os
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy.ndimage
+
+from uav_spline_env.world import Box, Cylinder, Obstacle, ObstacleField, Scenario
+
+__all__ = [
+    "PlannerConfig",
+    "PlanningError",
+    "cache_dir",
+    "clear_memory_cache",
+    "plan_path",
+    "raw_waypoints",
+]
+
+logger = logging.getLogger(__name__)
+
+#: Bump when the algorithm changes, so stale disk-cache entries are not reused.
+PLANNER_VERSION = 1
+
+#: Environment variable overriding the default disk-cache directory.
+CACHE_ENV_VAR = "UAV_SPLINE_CACHE_DIR"
+DEFAULT_CACHE_DIR = Path("~/.cache/uav_spline_env/plans")
+
+# Tiny safety slack against floating-point rounding in the clearance tests, m.
+_EPS = 1e-9
+# Most points evaluated at once when building the clearance grid (bounds memory).
+_CHUNK_POINTS = 1 << 20
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Knobs of the Baseline Polyline planner.
+
+    Parameters
+    ----------
+    resolution_m : float
+        Grid pitch, m (default 20).
+    min_resolution_m : float
+        Finest pitch tried when no path exists at ``resolution_m`` (halving each time), m
+        (default 5).
+    margin_m : float
+        A cell is free when its centre clearance is ``>= buffer + margin_m``, m (default 0.5).
+    edge_check_m : float
+        Length below which an undecided piece of an edge is treated as unsafe in the exact
+        bisection check, m (default 0.25): edges with clearance ``>= buffer + edge_check_m / 2``
+        everywhere are accepted.
+    connect_radius_cells : float
+        The exact start / goal is linked to free cells within this many pitches, (default 2).
+    max_spacing_m : float
+        Longer segments of the thinned polyline are split into equal pieces, m (default 100).
+    max_cells : int
+        Grids with more cells are skipped (memory guard; default 20 million).
+    use_cache : bool
+        Use the in-memory and on-disk plan caches (default True). Not part of the cache key.
+    cache_dir : str or None
+        Disk-cache directory; ``None`` means ``$UAV_SPLINE_CACHE_DIR`` if set, else
+        ``~/.cache/uav_spline_env/plans``. Not part of the cache key.
+    """
+
+    resolution_m: float = 20.0
+    min_resolution_m: float = 5.0
+    margin_m: float = 0.5
+    edge_check_m: float = 0.25
+    connect_radius_cells: float = 2.0
+    max_spacing_m: float = 100.0
+    max_cells: int = 20_000_000
+    use_cache: bool = True
+    cache_dir: str | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("resolution_m", "min_resolution_m", "edge_check_m", "max_spacing_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"PlannerConfig.{name} must be a finite number > 0, got {value!r}")
+        if not (math.isfinite(self.margin_m) and self.margin_m >= 0):
+            raise ValueError(f"PlannerConfig.margin_m must be >= 0, got {self.margin_m!r}")
+        if not self.connect_radius_cells >= 1:
+            raise ValueError(
+                "PlannerConfig.connect_radius_cells must be >= 1, "
+                f"got {self.connect_radius_cells!r}"
+            )
+        if self.max_cells < 1:
+            raise ValueError(f"PlannerConfig.max_cells must be >= 1, got {self.max_cells!r}")
+
+
+class PlanningError(ValueError):
+    """No collision-free polyline from start to goal could be found."""
+
+
+# --------------------------------------------------------------------------------------------
+# Public API
+# --------------------------------------------------------------------------------------------
+
+_MEMORY_CACHE: dict[str, np.ndarray] = {}
+
+
+def plan_path(scenario: Scenario, config: PlannerConfig = PlannerConfig()) -> np.ndarray:  # noqa: B008
+    """Plan the raw jagged polyline from start to goal.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The problem; its ``waypoints`` are ignored here (see :func:`raw_waypoints`).
+    config : PlannerConfig
+
+    Returns
+    -------
+    ndarray, shape (W, 3)
+        Waypoints ``(x, y, z)``, m, ``W >= 2``; row 0 equals ``scenario.start`` and the last row
+        ``scenario.goal`` exactly. Every segment keeps ``>= scenario.buffer`` from every
+        obstacle surface and stays inside the bounds. A fresh copy on every call.
+
+    Raises
+    ------
+    PlanningError
+        If start or goal violates the buffer or lies outside the bounds, or no path exists down
+        to ``config.min_resolution_m``.
+
+    Notes
+    -----
+    Results are cached under a SHA-256 of the scenario content (bounds, start, goal, buffer,
+    obstacles) and the planning knobs of ``config``: in a process-wide dict and, unless the
+    directory cannot be created, as ``<key>.npy`` in the disk-cache directory (written
+    atomically).
+    """
+    if not config.use_cache:
+        return _plan_uncached(scenario, config)
+    key = cache_key(scenario, config)
+    hit = _MEMORY_CACHE.get(key)
+    if hit is not None:
+        logger.debug("plan cache hit (memory) for %s", scenario.name)
+        return hit.copy()
+    directory = _usable_cache_dir(config)
+    path = directory / f"{key}.npy" if directory is not None else None
+    if path is not None:
+        hit = _load_cached(path, scenario)
+        if hit is not None:
+            logger.debug("plan cache hit (disk) for %s: %s", scenario.name, path)
+            _MEMORY_CACHE[key] = hit
+            return hit.copy()
+    result = _plan_uncached(scenario, config)
+    _MEMORY_CACHE[key] = result.copy()
+    if path is not None:
+        _store_cached(path, result)
+    return result
+
+
+def raw_waypoints(scenario: Scenario, config: PlannerConfig = PlannerConfig()) -> np.ndarray:  # noqa: B008
+    """The raw track of a scenario: its own waypoints if it has them, else the planned one.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    config : PlannerConfig
+        Used only when ``scenario.waypoints`` is ``None``.
+
+    Returns
+    -------
+    ndarray, shape (W, 3)
+        ``np.asarray(scenario.waypoints, dtype=float)`` when present (as in the file, not
+        checked), else the cached :func:`plan_path` result, m.
+    """
+    if scenario.waypoints is not None:
+        return np.asarray(scenario.waypoints, dtype=float)
+    return plan_path(scenario, config)
+
+
+def cache_key(scenario: Scenario, config: PlannerConfig) -> str:
+    """SHA-256 hex digest of the scenario content and planning knobs (not the name)."""
+    knobs = dataclasses.asdict(config)
+    knobs.pop("use_cache")
+    knobs.pop("cache_dir")
+    payload = {
+        "version": PLANNER_VERSION,
+        "bounds": [[float(v) for v in axis] for axis in scenario.bounds],
+        "start": [float(v) for v in scenario.start],
+        "goal": [float(v) for v in scenario.goal],
+        "buffer": float(scenario.buffer),
+        "obstacles": [_obstacle_dict(o) for o in scenario.obstacles],
+        "config": knobs,
+    }
+    text = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=True)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def cache_dir(config: PlannerConfig = PlannerConfig()) -> Path:  # noqa: B008
+    """The disk-cache directory that ``config`` selects (it may not exist yet)."""
+    if config.cache_dir is not None:
+        return Path(config.cache_dir).expanduser()
+    env = os.environ.get(CACHE_ENV_VAR)
+    if env:
+        return Path(env).expanduser()
+    return DEFAULT_CACHE_DIR.expanduser()
+
+
+def clear_memory_cache() -> None:
+    """Forget all plans cached in memory (the disk cache is left alone)."""
+    _MEMORY_CACHE.clear()
+
+
+# --------------------------------------------------------------------------------------------
+# Caching helpers
+# --------------------------------------------------------------------------------------------
+
+
+def _obstacle_dict(o: Obstacle) -> dict:
+    if isinstance(o, Cylinder):
+        return {
+            "type": "cylinder",
+            "center": [float(v) for v in o.center],
+            "radius": float(o.radius),
+            "z": [float(v) for v in o.z],
+        }
+    if isinstance(o, Box):
+        return {"type": "box", "min": [float(v) for v in o.min], "max": [float(v) for v in o.max]}
+    raise TypeError(f"unknown obstacle type {type(o).__name__}")
+
+
+def _usable_cache_dir(config: PlannerConfig) -> Path | None:
+    directory = cache_dir(config)
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        logger.warning("plan disk cache disabled: cannot create %s (%s)", directory, exc)
+        return None
+    return directory
+
+
+def _load_cached(path: Path, scenario: Scenario) -> np.ndarray | None:
+    if not path.is_file():
+        return None
+    try:
+        arr = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as exc:
+        logger.warning("ignoring unreadable plan cache file %s (%s)", path, exc)
+        return None
+    ok = (
+        arr.ndim == 2
+        and arr.shape[0] >= 2
+        and arr.shape[1] == 3
+        and arr.dtype == np.float64
+        and np.array_equal(arr[0], np.asarray(scenario.start, dtype=float))
+        and np.array_equal(arr[-1], np.asarray(scenario.goal, dtype=float))
+    )
+    if not ok:
+        logger.warning("ignoring malformed plan cache file %s", path)
+        return None
+    return arr
+
+
+def _store_cached(path: Path, arr: np.ndarray) -> None:
+    tmp_name = None
+    try:
+        with tempfile.NamedTemporaryFile(
+            dir=path.parent, prefix=path.stem + ".", suffix=".tmp", delete=False
+        ) as tmp:
+            tmp_name = tmp.name
+            np.save(tmp, arr, allow_pickle=False)
+        os.replace(tmp_name, path)
+    except OSError as exc:
+        logger.warning("could not write plan cache file %s (%s)", path, exc)
+        if tmp_name is not None:
+            try:
+                os.unlink(tmp_name)
+            except OSError:
+                pass
+
+
+# --------------------------------------------------------------------------------------------
+# Planning
+# --------------------------------------------------------------------------------------------
+
+# The 26 neighbour steps (di, dj, dk), in a fixed order; bit n of a cell's edge mask refers to
+# the edge from that cell along _STEPS[n].
+_STEPS = tuple(s for s in itertools.product((-1, 0, 1), repeat=3) if s != (0, 0, 0))
+# The 13 directions with a positive first non-zero component: (step, its index, reverse index).
+_HALF_STEPS = tuple(
+    (d, n, _STEPS.index(tuple(-c for c in d)))
+    for n, d in enumerate(_STEPS)
+    if next(c for c in d if c != 0) > 0
+)
+
+
+@dataclass
+class _Grid:
+    """A padded cell-centre grid; flat index ``(i * sy + j) * sz + k`` over the padded shape.
+
+    Padded indices ``1 .. n`` of each axis are real cells; index ``0`` and ``n + 1`` are a
+    blocked border, so the 26 neighbour offsets never wrap around.
+    """
+
+    pitch: float
+    axes: tuple[np.ndarray, np.ndarray, np.ndarray]  # padded coordinates per axis, m
+    shape: tuple[int, int, int]  # padded shape
+    clearance: np.ndarray  # (N,) float, m; lower bound (exact below the cap); -inf on the border
+    free: np.ndarray  # (N,) bool
+    blocked: np.ndarray  # (N,) uint32; bit n set: the edge along _STEPS[n] is unsafe
+
+    def coords(self, flat: np.ndarray) -> np.ndarray:
+        """Cell-centre coordinates ``(k, 3)``, m, of flat indices ``(k,)``."""
+        _, sy, sz = self.shape
+        flat = np.asarray(flat, dtype=np.int64)
+        i, rest = np.divmod(flat, sy * sz)
+        j, k = np.divmod(rest, sz)
+        return np.stack([self.axes[0][i], self.axes[1][j], self.axes[2][k]], axis=-1)
+
+
+def _axis_centres(lo: float, hi: float, pitch: float) -> np.ndarray:
+    """Cell centres along one axis, spacing ``pitch``, centred in ``[lo, hi]``; ``(n,)``, m."""
+    length = hi - lo
+    n = max(1, int(math.floor(length / pitch + 1e-9)))
+    offset = 0.5 * (length - (n - 1) * pitch)
+    return lo + offset + pitch * np.arange(n, dtype=float)
+
+
+def _obstacle_aabb(o: Obstacle) -> tuple[np.ndarray, np.ndarray]:
+    if isinstance(o, Cylinder):
+        cx, cy = o.center
+        lo = np.array([cx - o.radius, cy - o.radius, o.z[0]], dtype=float)
+        hi = np.array([cx + o.radius, cy + o.radius, o.z[1]], dtype=float)
+        return lo, hi
+    return np.asarray(o.min, dtype=float), np.asarray(o.max, dtype=float)
+
+
+def _block_unsafe_edges(
+    field: ObstacleField,
+    dist: np.ndarray,
+    origin: tuple[int, int, int],
+    grid_axes: tuple[np.ndarray, np.ndarray, np.ndarray],
+    free: np.ndarray,
+    pitch: float,
+    buffer: float,
+    min_len: float,
+    blocked: np.ndarray,
+) -> None:
+    """Set the blocked bits of free-to-free edges in a block that pass too close to an obstacle.
+
+    The signed distance ``f`` of a convex obstacle is convex and 1-Lipschitz. On the edge
+    ``u -> u + d`` (parameter ``t`` in ``[0, 1]``, length ``l``) it is bounded below by the
+    Lipschitz cones, giving ``(f(u) + f(u + d) - l) / 2``, and by the secants through the
+    neighbouring grid points ``u - d, u`` and ``u + d, u + 2d`` extended over the edge. Edges
+    with a bound ``>= buffer`` are certified at once (in particular every edge parallel to a
+    face); the others get the exact bisection check of :func:`_segments_safe` against this
+    obstacle alone. Edges leaving the block are safe with respect to this obstacle (see
+    :func:`_build_grid`).
+
+    Parameters
+    ----------
+    field : ObstacleField
+        The one obstacle.
+    dist : ndarray, shape (a, b, c)
+        Its exact signed distance at the block's cell centres, m.
+    origin : tuple of int
+        Padded grid index of ``dist[0, 0, 0]``.
+    grid_axes : tuple of ndarray
+        Padded cell-centre coordinates per axis, m.
+    free : ndarray of bool, shape (padded grid shape)
+    pitch : float
+        Grid pitch, m.
+    buffer : float
+        Required clearance, m.
+    min_len : float
+        Resolution of the exact check, m.
+    blocked : ndarray of uint32, shape (padded grid shape)
+        Bit ``n`` of a cell: its edge along ``_STEPS[n]`` is unsafe. Updated in place.
+    """
+    need = buffer + _EPS
+    a, b, c = dist.shape
+    block = tuple(slice(o, o + m) for o, m in zip(origin, dist.shape, strict=True))
+    # Pad by two cells so that every shift u + s * d, s in {-1, 1, 2}, is a plain slice.
+    dist_p = np.pad(dist, 2, constant_values=0.0)
+    inside_p = np.pad(np.ones(dist.shape, dtype=bool), 2, constant_values=False)
+    free_p = np.pad(free[block], 2, constant_values=False)
+
+    def shifted(arr: np.ndarray, d: tuple[int, int, int], s: int) -> np.ndarray:
+        i, j, k = (2 + s * e for e in d)
+        return arr[i : i + a, j : j + b, k : k + c]
+
+    # All 13 directions at once for small blocks, one at a time for big ones (memory).
+    groups = (
+        [_HALF_STEPS]
+        if dist.size * len(_HALF_STEPS) <= _CHUNK_POINTS
+        else [(h,) for h in _HALF_STEPS]
+    )
+    for group in groups:
+        dirs = [h[0] for h in group]
+        length = pitch * np.sqrt((np.asarray(dirs, dtype=float) ** 2).sum(axis=-1))
+        f0 = dist[None]
+        f1 = np.stack([shifted(dist_p, d, 1) for d in dirs])
+        lower = 0.5 * (f0 + f1 - length[:, None, None, None])
+        open_ = lower < need
+        open_ &= free[block][None]
+        open_ &= np.stack([shifted(free_p, d, 1) for d in dirs])
+        if not open_.any():
+            continue
+        fm = np.stack([shifted(dist_p, d, -1) for d in dirs])
+        f2 = np.stack([shifted(dist_p, d, 2) for d in dirs])
+        has_line = np.stack([shifted(inside_p, d, -1) & shifted(inside_p, d, 2) for d in dirs])
+        slope_l = f0 - fm  # L(t) = f0 + slope_l * t, a lower bound for t >= 0
+        slope_r = f2 - f1  # R(t) = f1 + slope_r * (t - 1), a lower bound for t <= 1
+        at0 = np.maximum(f0, f1 - slope_r)
+        at1 = np.maximum(f0 + slope_l, f1)
+        denom = slope_r - slope_l  # >= 0 by convexity
+        num = f0 - f1 + slope_r  # L(t) = R(t) at t = num / denom
+        kink = (denom > 0) & (num > 0) & (num < denom)
+        t = np.divide(num, denom, out=np.zeros_like(denom), where=kink)
+        bound = np.minimum(at0, at1)
+        np.minimum(bound, np.where(kink, f0 + slope_l * t, np.inf), out=bound)
+        open_ &= ~(has_line & (bound >= need))
+        n_dir, bi, bj, bk = np.nonzero(open_)
+        if n_dir.size == 0:
+            continue
+        step = np.asarray(dirs, dtype=np.int64)[n_dir]  # (k, 3)
+        gi, gj, gk = bi + origin[0], bj + origin[1], bk + origin[2]
+        p0 = np.stack([grid_axes[0][gi], grid_axes[1][gj], grid_axes[2][gk]], axis=-1)
+        hi, hj, hk = gi + step[:, 0], gj + step[:, 1], gk + step[:, 2]
+        p1 = np.stack([grid_axes[0][hi], grid_axes[1][hj], grid_axes[2][hk]], axis=-1)
+        ok = _segments_safe(field, p0, p1, dist[bi, bj, bk], f1[n_dir, bi, bj, bk], buffer, min_len)
+        bad = ~ok
+        if not bad.any():
+            continue
+        fwd = np.asarray([1 << h[1] for h in group], dtype=np.uint32)[n_dir[bad]]
+        back = np.asarray([1 << h[2] for h in group], dtype=np.uint32)[n_dir[bad]]
+        np.bitwise_or.at(blocked, (gi[bad], gj[bad], gk[bad]), fwd)
+        np.bitwise_or.at(blocked, (hi[bad], hj[bad], hk[bad]), back)
+
+
+def _build_grid(scenario: Scenario, pitch: float, threshold: float, min_len: float) -> _Grid:
+    """Clearance grid and unsafe-edge bits at ``pitch``; free where clearance ``>= threshold``."""
+    b = scenario.bounds_array
+    centres = [_axis_centres(b[a, 0], b[a, 1], pitch) for a in range(3)]
+    n = tuple(len(c) for c in centres)
+    padded_shape = tuple(m + 2 for m in n)
+    axes = tuple(np.concatenate([[c[0] - pitch], c, [c[-1] + pitch]]) for c in centres)
+    # Cells farther than ``reach`` from an obstacle's bounding box have clearance > ``cap`` and
+    # all their edges keep more than ``cap - sqrt(3) * pitch > buffer`` from that obstacle;
+    # their clearance is stored as ``cap`` (a lower bound).
+    cap = threshold + 3.0 * pitch
+    reach = cap + pitch
+    clear = np.full(padded_shape, cap, dtype=float)
+    blocks = []
+    for o in scenario.obstacles:
+        lo, hi = _obstacle_aabb(o)
+        sl = []
+        for a in range(3):
+            i0 = int(np.searchsorted(centres[a], lo[a] - reach, side="left"))
+            i1 = int(np.searchsorted(centres[a], hi[a] + reach, side="right"))
+            sl.append(slice(i0, i1))
+        if any(s.stop <= s.start for s in sl):
+            continue
+        single = ObstacleField((o,))
+        xs, ys, zs = (centres[a][sl[a]] for a in range(3))
+        dist = np.empty((len(xs), len(ys), len(zs)))
+        rows = max(1, _CHUNK_POINTS // (len(ys) * len(zs)))
+        for r0 in range(0, len(xs), rows):
+            pts = np.stack(np.meshgrid(xs[r0 : r0 + rows], ys, zs, indexing="ij"), axis=-1)
+            dist[r0 : r0 + rows] = single.signed_distance(pts)
+        origin = (sl[0].start + 1, sl[1].start + 1, sl[2].start + 1)
+        block = clear[tuple(slice(o0, o0 + m) for o0, m in zip(origin, dist.shape, strict=True))]
+        np.minimum(block, dist, out=block)
+        blocks.append((single, dist, origin))
+    for axis in range(3):  # the blocked border
+        clear[(slice(None),) * axis + (0,)] = -np.inf
+        clear[(slice(None),) * axis + (-1,)] = -np.inf
+    free = clear >= threshold
+    blocked = np.zeros(padded_shape, dtype=np.uint32)
+    for single, dist, origin in blocks:
+        _block_unsafe_edges(
+            single, dist, origin, axes, free, pitch, scenario.buffer, min_len, blocked
+        )
+    return _Grid(pitch, axes, padded_shape, clear.ravel(), free.ravel(), blocked.ravel())
+
+
+def _segments_safe(
+    field: ObstacleField,
+    p0: np.ndarray,
+    p1: np.ndarray,
+    c0: np.ndarray,
+    c1: np.ndarray,
+    buffer: float,
+    min_len: float,
+) -> np.ndarray:
+    """Which segments keep clearance ``>= buffer`` everywhere (conservative, exact distances).
+
+    Parameters
+    ----------
+    field : ObstacleField
+    p0, p1 : ndarray, shape (k, 3)
+        Segment ends, m.
+    c0, c1 : ndarray, shape (k,)
+        Clearances (or lower bounds of them) at the ends, m.
+    buffer : float
+        Required clearance, m.
+    min_len : float
+        Undecided pieces shorter than this make their segment unsafe, m.
+
+    Returns
+    -------
+    ndarray of bool, shape (k,)
+    """
+    need = buffer + _EPS
+    safe = (c0 >= need) & (c1 >= need)
+    owner = np.nonzero(safe)[0]
+    a, b, ca, cb = p0[owner], p1[owner], c0[owner], c1[owner]
+    while owner.size:
+        length = np.sqrt(((b - a) ** 2).sum(axis=-1))
+        open_ = (ca + cb - length < 2.0 * need) & safe[owner]
+        if not open_.any():
+            break
+        a, b, ca, cb = a[open_], b[open_], ca[open_], cb[open_]
+        owner, length = owner[open_], length[open_]
+        safe[owner[length < min_len]] = False
+        keep = safe[owner]
+        a, b, ca, cb, owner = a[keep], b[keep], ca[keep], cb[keep], owner[keep]
+        if not owner.size:
+            break
+        mid = 0.5 * (a + b)
+        cm = field.signed_distance(mid)
+        safe[owner[cm < need]] = False
+        a, b = np.concatenate([a, mid]), np.concatenate([mid, b])
+        ca, cb = np.concatenate([ca, cm]), np.concatenate([cm, cb])
+        owner = np.concatenate([owner, owner])
+    return safe
+
+
+def _endpoint_links(
+    scenario: Scenario,
+    grid: _Grid,
+    point: np.ndarray,
+    clearance: float,
+    radius_cells: float,
+    min_len: float,
+) -> dict[int, float]:
+    """Free cells within ``radius_cells`` pitches of ``point`` linked by a safe segment.
+
+    Returns ``{flat index: segment length (m)}``.
+    """
+    _, sy, sz = grid.shape
+    reach = int(math.ceil(radius_cells))
+    ranges = []
+    for a in range(3):
+        axis = grid.axes[a][1:-1]
+        centre = int(np.searchsorted(axis, point[a]))  # real index of the first centre >= point
+        lo = max(0, centre - reach - 1)
+        hi = min(len(axis), centre + reach + 1)
+        ranges.append(np.arange(lo, hi) + 1)  # padded indices
+    ii, jj, kk = np.meshgrid(*ranges, indexing="ij")
+    flat = ((ii * sy + jj) * sz + kk).ravel()
+    flat = flat[grid.free[flat]]
+    if flat.size == 0:
+        return {}
+    pts = grid.coords(flat)
+    dist = np.sqrt(((pts - point) ** 2).sum(axis=-1))
+    near = dist <= radius_cells * grid.pitch + 1e-9
+    flat, pts, dist = flat[near], pts[near], dist[near]
+    ok = _segments_safe(
+        scenario.field,
+        np.broadcast_to(point, pts.shape).copy(),
+        pts,
+        np.full(len(flat), clearance),
+        grid.clearance[flat],
+        scenario.buffer,
+        min_len,
+    )
+    return {int(f): float(d) for f, d, good in zip(flat, dist, ok, strict=True) if good}
+
+
+def _astar(
+    grid: _Grid,
+    goal: np.ndarray,
+    start_links: dict[int, float],
+    goal_links: dict[int, float],
+) -> list[int] | None:
+    """Grid A* from the start links to the goal links, 26-connected, Euclidean heuristic.
+
+    Parameters
+    ----------
+    grid : _Grid
+        Free cells and unsafe-edge bits.
+    goal : ndarray, shape (3,)
+        Exact goal, m (the heuristic target).
+    start_links, goal_links : dict of int to float
+        Cells linked to the exact start / goal, with the segment length, m.
+
+    Returns
+    -------
+    list of int or None
+        Flat cell indices from the first to the last cell of the path, or ``None``.
+    """
+    _, sy, sz = grid.shape
+    syz = sy * sz
+    pitch = grid.pitch
+    steps = [
+        (di * syz + dj * sz + dk, pitch * math.sqrt(di * di + dj * dj + dk * dk), 1 << n)
+        for n, (di, dj, dk) in enumerate(_STEPS)
+    ]
+    hx = (grid.axes[0] - goal[0])[:, None, None] ** 2
+    hy = (grid.axes[1] - goal[1])[None, :, None] ** 2
+    hz = (grid.axes[2] - goal[2])[None, None, :] ** 2
+    heur = memoryview(np.sqrt(hx + hy + hz).ravel())
+    blocked = memoryview(grid.blocked)
+    # 1 = free and not yet expanded; 0 = blocked, border or expanded.
+    state = bytearray(grid.free.tobytes())
+    sentinel = -1
+    inf = math.inf
+    g = [inf] * len(state)
+    parent: dict[int, int] = {}
+    heap: list[tuple[float, float, int]] = []
+    for cell in sorted(start_links):
+        g[cell] = start_links[cell]
+        parent[cell] = sentinel
+        heap.append((g[cell] + heur[cell], heur[cell], cell))
+    heapq.heapify(heap)
+    push, pop = heapq.heappush, heapq.heappop
+    best_goal = inf
+    goal_parent = sentinel
+    expanded = 0
+    while heap:
+        _, _, u = pop(heap)
+        if u == sentinel:
+            path = [goal_parent]
+            while parent[path[-1]] != sentinel:
+                path.append(parent[path[-1]])
+            path.reverse()
+            logger.debug("A* expanded %d cells", expanded)
+            return path
+        if not state[u]:
+            continue
+        state[u] = 0
+        expanded += 1
+        gu = g[u]
+        link = goal_links.get(u)
+        if link is not None and gu + link < best_goal:
+            best_goal = gu + link
+            goal_parent = u
+            push(heap, (best_goal, 0.0, sentinel))
+        bits = blocked[u]
+        for off, step, bit in steps:
+            v = u + off
+            if not state[v] or bits & bit:
+                continue
+            gv = gu + step
+            if gv < g[v]:
+                g[v] = gv
+                parent[v] = u
+                hv = heur[v]
+                push(heap, (gv + hv, hv, v))
+    logger.debug("A* expanded %d cells, no path", expanded)
+    return None
+
+
+def _maybe_connected(
+    grid: _Grid, start_links: dict[int, float], goal_links: dict[int, float]
+) -> bool:
+    """False when no start cell shares a 26-connected free component with a goal cell.
+
+    A cheap necessary condition (the safe edges are a subset of the adjacencies), so a hopeless
+    search at this resolution is skipped without expanding the whole reachable region.
+    """
+    labels, _ = scipy.ndimage.label(grid.free.reshape(grid.shape), structure=np.ones((3, 3, 3)))
+    flat = labels.ravel()
+    start_labels = {int(flat[c]) for c in start_links}
+    return any(int(flat[c]) in start_labels for c in goal_links)
+
+
+def _thin(grid: _Grid, path: list[int]) -> np.ndarray:
+    """Cell-centre coordinates ``(m, 3)`` of the path with collinear interior cells removed."""
+    cells = np.asarray(path, dtype=np.int64)
+    if len(cells) > 2:
+        _, sy, sz = grid.shape
+        i, rest = np.divmod(cells, sy * sz)
+        j, k = np.divmod(rest, sz)
+        d = np.diff(np.stack([i, j, k], axis=-1), axis=0)
+        turn = np.any(d[1:] != d[:-1], axis=-1)
+        keep = np.concatenate([[True], turn, [True]])
+        cells = cells[keep]
+    return grid.coords(cells)
+
+
+def _densify(points: np.ndarray, max_spacing: float) -> np.ndarray:
+    """Split segments longer than ``max_spacing`` into equal pieces; ``(m, 3)`` -> ``(W, 3)``."""
+    out = [points[:1]]
+    for a, b in itertools.pairwise(points):
+        pieces = max(1, int(math.ceil(float(np.linalg.norm(b - a)) / max_spacing - 1e-9)))
+        t = np.arange(1, pieces + 1, dtype=float)[:, None] / pieces
+        seg = a + t * (b - a)
+        seg[-1] = b
+        out.append(seg)
+    return np.concatenate(out, axis=0)
+
+
+def _check_endpoint(scenario: Scenario, label: str, point: np.ndarray) -> float:
+    if not np.all(np.isfinite(point)) or scenario.bounds_distance(point) < 0:
+        raise PlanningError(f"{label} {tuple(point.tolist())} lies outside the airspace bounds")
+    clearance = float(scenario.signed_distance(point))
+    if clearance < scenario.buffer + _EPS:
+        raise PlanningError(
+            f"{label} {tuple(point.tolist())} has clearance {clearance:.3f} m "
+            f"< buffer {scenario.buffer:g} m"
+        )
+    return clearance
+
+
+def _resolutions(config: PlannerConfig) -> list[float]:
+    out = [config.resolution_m]
+    while out[-1] / 2.0 >= config.min_resolution_m - 1e-9:
+        out.append(out[-1] / 2.0)
+    return out
+
+
+def _plan_at(
+    scenario: Scenario,
+    config: PlannerConfig,
+    pitch: float,
+    start: np.ndarray,
+    goal: np.ndarray,
+    c_start: float,
+    c_goal: float,
+) -> np.ndarray | None:
+    """One attempt at pitch ``pitch``; the unthinned vertex chain ``(m, 3)`` or ``None``."""
+    threshold = scenario.buffer + config.margin_m
+    min_len = config.edge_check_m
+    grid = _build_grid(scenario, pitch, threshold, min_len)
+    radius = config.connect_radius_cells
+    start_links = _endpoint_links(scenario, grid, start, c_start, radius, min_len)
+    goal_links = _endpoint_links(scenario, grid, goal, c_goal, radius, min_len)
+    if not start_links or not goal_links:
+        which = "start" if not start_links else "goal"
+        logger.debug("resolution %g m: %s not linked to any free cell", pitch, which)
+        return None
+    if not _maybe_connected(grid, start_links, goal_links):
+        logger.debug("resolution %g m: start and goal in different free components", pitch)
+        return None
+    path = _astar(grid, goal, start_links, goal_links)
+    if path is None:
+        return None
+    return _thin(grid, path)
+
+
+def _plan_uncached(scenario: Scenario, config: PlannerConfig) -> np.ndarray:
+    t0 = time.perf_counter()
+    start = np.asarray(scenario.start, dtype=float)
+    goal = np.asarray(scenario.goal, dtype=float)
+    c_start = _check_endpoint(scenario, "start", start)
+    c_goal = _check_endpoint(scenario, "goal", goal)
+    tried = []
+    for pitch in _resolutions(config):
+        n_cells = math.prod(
+            len(_axis_centres(lo, hi, pitch)) + 2 for lo, hi in scenario.bounds_array
+        )
+        if n_cells > config.max_cells:
+            logger.warning("skipping resolution %g m: %d cells > max_cells", pitch, n_cells)
+            continue
+        tried.append(pitch)
+        cells = _plan_at(scenario, config, pitch, start, goal, c_start, c_goal)
+        if cells is None:
+            logger.info("%s: no path at resolution %g m", scenario.name, pitch)
+            continue
+        chain = np.concatenate([start[None], cells, goal[None]], axis=0)
+        step = np.sqrt((np.diff(chain, axis=0) ** 2).sum(axis=-1))
+        chain = chain[np.concatenate([[True], step > 0])]
+        if len(chain) == 1:  # start == goal
+            chain = np.stack([start, goal])
+        result = _densify(chain, config.max_spacing_m)
+        result[0], result[-1] = start, goal
+        logger.info(
+            "%s: planned %d waypoints at resolution %g m in %.3f s",
+            scenario.name,
+            len(result),
+            pitch,
+            time.perf_counter() - t0,
+        )
+        return result
+    if not tried:
+        raise PlanningError(
+            f"no resolution between {config.resolution_m:g} m and {config.min_resolution_m:g} m "
+            f"fits max_cells={config.max_cells}"
+        )
+    raise PlanningError(
+        f"no collision-free path from start to goal at resolution {tried[0]:g} m "
+        f"(retried down to {tried[-1]:g} m; start or goal enclosed?)"
+    )
