@@ -13,7 +13,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from uav_spline_env.bspline import Spline, evaluate_batch
 from uav_spline_env.config import UavLimits
@@ -26,8 +25,12 @@ __all__ = ["METRIC_SAMPLES", "Metrics", "compute_metrics"]
 #: grid changes max curvature by well under 1 % for the splines of this project.
 METRIC_SAMPLES = 8193
 
-#: Sample minima of the clearance refined by a local scalar search.
+#: Sample minima of the clearance refined by a local zoom.
 _REFINED_MINIMA = 8
+
+#: Band beyond the buffer where the samples' clearance is taken from the scenario's
+#: :class:`~uav_spline_env.world.ClearanceBand` (exact there) instead of every obstacle, m.
+_BAND_REACH_M = 100.0
 
 
 @dataclass(frozen=True)
@@ -98,27 +101,36 @@ def compute_metrics(scenario: Scenario, spline: Spline, limits: UavLimits) -> Me
 
 
 def _min_clearance(scenario: Scenario, spline: Spline, u: np.ndarray, X: np.ndarray) -> float:
-    """Least clearance along the curve: dense samples, then the lowest minima refined."""
+    """Least clearance along the curve: dense samples, then the lowest minima refined.
+
+    The samples are measured with the scenario's clearance band (exact within
+    :data:`_BAND_REACH_M`, falling back to every obstacle when the whole curve is farther);
+    each of the lowest sampled minima is then bracketed by its neighbours and zoomed in on,
+    vectorised over the brackets, to about 1e-8 in the parameter.
+    """
     if len(scenario.obstacles) == 0:
         return float("inf")
-    d = scenario.signed_distance(X)
+    band = scenario.clearance_band(scenario.buffer + _BAND_REACH_M)
+    d = band.distance(X)
+    if d.min() >= band.reach:
+        d = scenario.signed_distance(X)
     best = float(d.min())
     # Local minima of the sampled clearance (plateaus included), lowest first.
     left = np.r_[np.inf, d[:-1]]
     right = np.r_[d[1:], np.inf]
     cand = np.nonzero((d <= left) & (d <= right))[0]
-    cand = cand[np.argsort(d[cand])][:_REFINED_MINIMA]
+    cand = cand[np.argsort(d[cand], kind="stable")][:_REFINED_MINIMA]
+    lo = u[np.maximum(cand - 1, 0)]
+    hi = u[np.minimum(cand + 1, len(u) - 1)]
     bs = spline.to_scipy()
-
-    def clearance_at(t: float) -> float:
-        return float(scenario.signed_distance(bs(np.array([t])))[0])
-
-    for i in cand:
-        lo, hi = u[max(i - 1, 0)], u[min(i + 1, len(u) - 1)]
-        if hi <= lo:
-            continue
-        res = minimize_scalar(
-            clearance_at, bounds=(lo, hi), method="bounded", options={"xatol": 1e-9}
-        )
-        best = min(best, float(res.fun))
+    grid = np.linspace(0.0, 1.0, 17)
+    rows = np.arange(len(cand))
+    for _ in range(6):
+        t = lo[:, None] + (hi - lo)[:, None] * grid
+        dd = scenario.signed_distance(bs(t.ravel())).reshape(t.shape)
+        j = dd.argmin(axis=1)
+        best = min(best, float(dd.min()))
+        step = (hi - lo) / 16
+        centre = t[rows, j]
+        lo, hi = np.maximum(centre - step, lo), np.minimum(centre + step, hi)
     return best

@@ -23,7 +23,7 @@ from uav_spline_env.bspline import (
 from uav_spline_env.config import CostConfig, SplineConfig
 from uav_spline_env.cost import CostResult, cost
 from uav_spline_env.planner import PlannerConfig, raw_waypoints
-from uav_spline_env.world import ClearanceBand, Scenario
+from uav_spline_env.world import ClearanceBand, Scenario  # noqa: F401 - ClearanceBand: docs
 
 __all__ = ["Problem"]
 
@@ -79,8 +79,7 @@ class Problem:
         object.__setattr__(self, "sample_weights", w)
         object.__setattr__(self, "eval_params", np.concatenate([u, params]))
         reach = self.scenario.buffer + self.cost_config.clearance_margin_m
-        band = ClearanceBand(self.scenario.field, self.scenario.bounds_array, reach)
-        object.__setattr__(self, "band", band)
+        object.__setattr__(self, "band", self.scenario.clearance_band(reach))
 
     @classmethod
     def from_scenario(

@@ -86,10 +86,12 @@ class Scenario:
     waypoints: tuple[tuple[float, float, float], ...] | None = None
     _field: ObstacleField = field(init=False, repr=False, compare=False)
     _bounds: np.ndarray = field(init=False, repr=False, compare=False)
+    _bands: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_field", ObstacleField(self.obstacles))
         object.__setattr__(self, "_bounds", np.asarray(self.bounds, dtype=float))
+        object.__setattr__(self, "_bands", {})
 
     @property
     def field(self) -> ObstacleField:
@@ -105,6 +107,13 @@ class Scenario:
         """Least signed distance from each point to any obstacle surface, m; shape ``(...,)``."""
         return self._field.signed_distance(points)
 
+    def clearance_band(self, reach: float) -> ClearanceBand:
+        """The :class:`ClearanceBand` of this scenario for ``reach`` (built once, then cached)."""
+        key = float(reach)
+        if key not in self._bands:
+            self._bands[key] = ClearanceBand(self._field, self._bounds, key)
+        return self._bands[key]
+
     def bounds_distance(self, points: np.ndarray) -> np.ndarray:
         """Distance from each point to the airspace boundary, m, negative outside; ``(...,)``."""
         p = np.asarray(points, dtype=float)
@@ -115,6 +124,7 @@ class Scenario:
         state = dict(self.__dict__)
         state.pop("_field", None)
         state.pop("_bounds", None)
+        state.pop("_bands", None)
         return state
 
     def __setstate__(self, state: dict) -> None:

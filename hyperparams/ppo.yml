@@ -1,0 +1,33 @@
+# PPO hyperparameters in rl-zoo3 format, keyed by the registered environment ids.
+# Read by `uav-spline train --algo ppo` and by
+#   python -m rl_zoo3.train --algo ppo --env UavSplinePlace-v0 --gym-packages uav_spline_env \
+#     --conf-file hyperparams/ppo.yml
+UavSplinePlace-v0:
+  n_envs: 2
+  n_timesteps: !!float 2e5
+  policy: 'MlpPolicy'
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  n_steps: 256
+  batch_size: 128
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
+
+UavSpline-v0:
+  n_envs: 2
+  n_timesteps: !!float 2e5
+  policy: 'MlpPolicy'
+  normalize: "dict(norm_obs=True, norm_reward=True)"
+  n_steps: 512
+  batch_size: 128
+  n_epochs: 10
+  gamma: 0.98
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"

@@ -1,0 +1,368 @@
+"""Train a stable-baselines3 policy on a uav-spline environment (resumable).
+
+Layout of ``--out DIR``::
+
+    DIR/config.json              full configuration (CLI arguments, hyperparameters, versions)
+    DIR/model.zip                final model          DIR/vecnormalize.pkl   its statistics
+    DIR/checkpoints/model_<N>_steps.zip  + model_vecnormalize_<N>_steps.pkl
+    DIR/eval/evaluations.npz     EvalCallback on the test split   DIR/best/best_model.zip
+    DIR/tb/                      TensorBoard logs
+
+Hyperparameters come from ``hyperparams/<algo>.yml`` (the rl-zoo3 file, keyed by env id), so
+``uav-spline train`` and ``python -m rl_zoo3.train`` read the same numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import json
+import logging
+import platform
+import re
+import signal
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from training.errors import InputError
+
+__all__ = ["TrainConfig", "add_arguments", "latest_checkpoint", "load_hyperparams", "run", "train"]
+
+logger = logging.getLogger(__name__)
+
+#: Folder of the rl-zoo3 hyperparameter files (repository root).
+HYPERPARAMS_DIR = Path(__file__).resolve().parents[1] / "hyperparams"
+
+#: Keys of an rl-zoo3 entry that are not algorithm constructor arguments.
+_ZOO_KEYS = {
+    "n_envs",
+    "n_timesteps",
+    "policy",
+    "normalize",
+    "env_wrapper",
+    "frame_stack",
+    "callback",
+    "env_kwargs",
+    "eval_freq",
+    "checkpoint_freq",
+}
+
+_CHECKPOINT = re.compile(r"model_(\d+)_steps\.zip$")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run.
+
+    Parameters
+    ----------
+    algo : str
+        ``"ppo"`` or ``"sac"``.
+    env_id : str
+        A registered id, e.g. ``"UavSplinePlace-v0"``.
+    timesteps : int
+        Total environment steps to reach (a resumed run continues up to this number).
+    seed : int
+    n_envs : int
+        Parallel environments (``SubprocVecEnv`` when > 1).
+    out : Path
+    eval_freq : int
+        Environment steps between evaluations on the test split.
+    checkpoint_freq : int
+        Environment steps between checkpoints.
+    eval_episodes : int
+    hyperparams : Path or None
+        rl-zoo3 YAML file; default ``hyperparams/<algo>.yml``.
+    progress_bar : bool
+    """
+
+    algo: str
+    env_id: str
+    timesteps: int = 2048
+    seed: int = 0
+    n_envs: int = 2
+    out: Path = Path("runs/train")
+    eval_freq: int = 10_000
+    checkpoint_freq: int = 10_000
+    eval_episodes: int = 32
+    hyperparams: Path | None = None
+    progress_bar: bool = True
+
+
+def _algo_class(name: str):
+    from stable_baselines3 import PPO, SAC
+
+    classes = {"ppo": PPO, "sac": SAC}
+    if name not in classes:
+        raise InputError(f"--algo: unknown algorithm {name!r}; choose from {', '.join(classes)}")
+    return classes[name]
+
+
+def _literal(text: Any) -> Any:
+    """rl-zoo3 writes some values as Python source (``"dict(net_arch=[64, 64])"``)."""
+    if not isinstance(text, str):
+        return text
+    tree = ast.parse(text, mode="eval").body
+    if isinstance(tree, ast.Call) and isinstance(tree.func, ast.Name) and tree.func.id == "dict":
+        return {kw.arg: ast.literal_eval(kw.value) for kw in tree.keywords}
+    return ast.literal_eval(tree)
+
+
+def load_hyperparams(algo: str, env_id: str, path: Path | None = None) -> dict[str, Any]:
+    """The rl-zoo3 entry for ``env_id`` in ``path`` (default ``hyperparams/<algo>.yml``).
+
+    Returns
+    -------
+    dict
+        The entry with ``policy_kwargs`` and ``normalize`` parsed into Python objects.
+    """
+    import yaml
+
+    path = path or HYPERPARAMS_DIR / f"{algo}.yml"
+    try:
+        table = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise InputError(f"{path}: cannot read hyperparameters ({exc})") from None
+    if env_id not in table:
+        raise InputError(f"{path}: no entry for {env_id!r}; entries: {', '.join(table)}")
+    hp = dict(table[env_id])
+    for key in ("policy_kwargs", "normalize"):
+        if key in hp:
+            hp[key] = _literal(hp[key])
+    return hp
+
+
+def latest_checkpoint(out: Path) -> tuple[Path, Path, int] | None:
+    """Newest checkpoint in ``out/checkpoints``: ``(model.zip, vecnormalize.pkl, steps)``."""
+    best = None
+    for f in (out / "checkpoints").glob("model_*_steps.zip"):
+        m = _CHECKPOINT.search(f.name)
+        if m and (best is None or int(m.group(1)) > best[2]):
+            stats = f.with_name(f"model_vecnormalize_{m.group(1)}_steps.pkl")
+            if stats.exists():
+                best = (f, stats, int(m.group(1)))
+    return best
+
+
+def _make_envs(cfg: TrainConfig, hp: dict[str, Any], split: str, n_envs: int, seed: int):
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    import uav_spline_env  # noqa: F401 - registers the ids
+
+    kwargs = {**hp.get("env_kwargs", {}), "split": split}
+    vec_cls = SubprocVecEnv if n_envs > 1 else DummyVecEnv
+    return make_vec_env(
+        f"uav_spline_env:{cfg.env_id}",
+        n_envs=n_envs,
+        seed=seed,
+        env_kwargs=kwargs,
+        vec_env_cls=vec_cls,
+    )
+
+
+def train(cfg: TrainConfig, resume: bool = False) -> Path:
+    """Train (or resume) and return the path of the final model.
+
+    Ctrl-C or SIGTERM stops learning, saves a checkpoint (with the normalisation statistics)
+    and returns; ``resume=True`` continues from the newest checkpoint with its timestep count,
+    learning-rate schedule position and statistics.
+    """
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    algo_cls = _algo_class(cfg.algo)
+    hp = load_hyperparams(cfg.algo, cfg.env_id, cfg.hyperparams)
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    norm = hp.get("normalize", False)
+    norm_kwargs = (
+        norm if isinstance(norm, dict) else {"norm_obs": bool(norm), "norm_reward": bool(norm)}
+    )
+    gamma = float(hp.get("gamma", 0.99))
+
+    venv = _make_envs(cfg, hp, "train", cfg.n_envs, cfg.seed)
+    eval_env = _make_envs(cfg, hp, "test", 1, cfg.seed + 10_000)
+    eval_env = VecNormalize(
+        eval_env,
+        training=False,
+        norm_obs=norm_kwargs.get("norm_obs", True),
+        norm_reward=False,
+        gamma=gamma,
+    )
+    previous = latest_checkpoint(out) if resume else None
+    if resume and previous is None and (out / "model.zip").exists():
+        previous = (out / "model.zip", out / "vecnormalize.pkl", -1)
+    if resume and previous is None:
+        raise InputError(f"--resume: no checkpoint in {out}")
+    if previous is not None:
+        model_path, stats_path, _ = previous
+        venv = VecNormalize.load(str(stats_path), venv)
+        venv.training = True
+        model = algo_cls.load(
+            str(model_path), env=venv, device="cpu", tensorboard_log=str(out / "tb")
+        )
+        logger.info("resumed from %s at %d steps", model_path, model.num_timesteps)
+    else:
+        venv = VecNormalize(venv, gamma=gamma, **norm_kwargs)
+        ctor = {k: _literal(v) for k, v in hp.items() if k not in _ZOO_KEYS}
+        model = algo_cls(
+            hp.get("policy", "MlpPolicy"),
+            venv,
+            seed=cfg.seed,
+            verbose=0,
+            device="cpu",
+            tensorboard_log=str(out / "tb"),
+            **ctor,
+        )
+    done = model.num_timesteps
+    remaining = cfg.timesteps - done
+    _write_config(out, cfg, hp, resumed_at=done if previous else None)
+    if remaining <= 0:
+        logger.info("already at %d >= %d steps; nothing to do", done, cfg.timesteps)
+        _save_final(model, venv, out)
+        return out / "model.zip"
+
+    every = max(cfg.checkpoint_freq // cfg.n_envs, 1)
+    callbacks = CallbackList(
+        [
+            CheckpointCallback(
+                every, str(out / "checkpoints"), name_prefix="model", save_vecnormalize=True
+            ),
+            EvalCallback(
+                eval_env,
+                n_eval_episodes=cfg.eval_episodes,
+                eval_freq=max(cfg.eval_freq // cfg.n_envs, 1),
+                log_path=str(out / "eval"),
+                best_model_save_path=str(out / "best"),
+                deterministic=True,
+                verbose=0,
+            ),
+        ]
+    )
+
+    def _on_sigterm(signum, frame):  # noqa: ARG001 - signal handler signature
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, _on_sigterm)
+    t0 = time.perf_counter()
+    try:
+        model.learn(
+            total_timesteps=remaining,
+            callback=callbacks,
+            reset_num_timesteps=False,
+            tb_log_name=cfg.algo,
+            progress_bar=cfg.progress_bar,
+        )
+    except KeyboardInterrupt:
+        steps = model.num_timesteps
+        ckpt = out / "checkpoints"
+        ckpt.mkdir(exist_ok=True)
+        model.save(str(ckpt / f"model_{steps}_steps.zip"))
+        venv.save(str(ckpt / f"model_vecnormalize_{steps}_steps.pkl"))
+        logger.warning("interrupted at %d steps; checkpoint saved, continue with --resume", steps)
+        raise
+    finally:
+        signal.signal(signal.SIGTERM, old)
+        wall = time.perf_counter() - t0
+        logger.info(
+            "learned %d steps in %.1f s (%.0f steps/s)",
+            model.num_timesteps - done,
+            wall,
+            (model.num_timesteps - done) / max(wall, 1e-9),
+        )
+        venv.close()
+        eval_env.close()
+    _save_final(model, venv, out)
+    _write_config(
+        out,
+        cfg,
+        hp,
+        resumed_at=done if previous else None,
+        wall_time_s=wall,
+        steps_per_s=(model.num_timesteps - done) / max(wall, 1e-9),
+        num_timesteps=model.num_timesteps,
+    )
+    return out / "model.zip"
+
+
+def _save_final(model, venv, out: Path) -> None:
+    model.save(str(out / "model.zip"))
+    venv.save(str(out / "vecnormalize.pkl"))
+
+
+def _write_config(out: Path, cfg: TrainConfig, hp: dict[str, Any], **extra: Any) -> None:
+    import gymnasium
+    import stable_baselines3
+    import torch
+
+    from uav_spline_env.solution import write_json_atomic
+
+    data = {
+        "algo": cfg.algo,
+        "env_id": cfg.env_id,
+        "timesteps": cfg.timesteps,
+        "seed": cfg.seed,
+        "n_envs": cfg.n_envs,
+        "eval_freq": cfg.eval_freq,
+        "checkpoint_freq": cfg.checkpoint_freq,
+        "hyperparams": {
+            k: (v if isinstance(v, int | float | str | bool | list | dict) else repr(v))
+            for k, v in hp.items()
+        },
+        "versions": {
+            "python": platform.python_version(),
+            "torch": torch.__version__,
+            "stable_baselines3": stable_baselines3.__version__,
+            "gymnasium": gymnasium.__version__,
+        },
+        **extra,
+    }
+    write_json_atomic(out / "config.json", json.loads(json.dumps(data, default=str)))
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--algo", default="ppo", help="ppo or sac (default ppo)")
+    p.add_argument("--env", dest="env_id", default="UavSplinePlace-v0", help="environment id")
+    p.add_argument(
+        "--timesteps", type=int, default=2048, help="total steps to reach (default 2048)"
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--n-envs", type=int, default=2, help="parallel environments (default 2)")
+    p.add_argument("--out", type=Path, default=Path("runs/train"), help="output folder")
+    p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
+    p.add_argument("--eval-freq", type=int, default=10_000, help="steps between evaluations")
+    p.add_argument("--checkpoint-freq", type=int, default=10_000, help="steps between checkpoints")
+    p.add_argument("--eval-episodes", type=int, default=32)
+    p.add_argument("--hyperparams", type=Path, default=None, help="rl-zoo3 YAML file")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.timesteps <= 0 or args.n_envs <= 0:
+        raise InputError("--timesteps and --n-envs must be positive")
+    import gymnasium
+
+    import uav_spline_env  # noqa: F401
+
+    if args.env_id not in gymnasium.registry:
+        raise InputError(f"--env: {args.env_id!r} is not a registered environment")
+    cfg = TrainConfig(
+        algo=args.algo,
+        env_id=args.env_id,
+        timesteps=args.timesteps,
+        seed=args.seed,
+        n_envs=args.n_envs,
+        out=args.out,
+        eval_freq=args.eval_freq,
+        checkpoint_freq=args.checkpoint_freq,
+        eval_episodes=args.eval_episodes,
+        hyperparams=args.hyperparams,
+        progress_bar=not args.no_progress,
+    )
+    _algo_class(cfg.algo)
+    path = train(cfg, resume=args.resume)
+    print(f"model: {path}")
+    return 0
