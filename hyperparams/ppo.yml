@@ -6,6 +6,7 @@ UavSplinePlace-v0:
   n_envs: 2
   n_timesteps: !!float 2e5
   policy: 'MlpPolicy'
+  env_kwargs: {bank_size: 512}
   normalize: "dict(norm_obs=True, norm_reward=False)"
   n_steps: 256
   batch_size: 128

@@ -381,6 +381,13 @@ def chord_knots(params: np.ndarray, n_control: int, degree: int = 3) -> np.ndarr
 
 
 @functools.lru_cache(maxsize=64)
+def _eye(n: int) -> np.ndarray:
+    eye = np.eye(n)
+    eye.setflags(write=False)
+    return eye
+
+
+@functools.lru_cache(maxsize=64)
 def _second_difference_gram(n: int) -> np.ndarray:
     """``D2^T D2`` for the second difference ``D2`` of ``n`` control points, ``(n, n)``."""
     D2 = np.zeros((max(n - 2, 0), n))
@@ -428,7 +435,9 @@ def fit_control_points(
     if basis is not None:
         B = basis
     elif np.ndim(knots) == 1:
-        B = BSpline.design_matrix(params, knots, degree).toarray()
+        # The spline with identity coefficients evaluates every basis function (compiled).
+        n = len(knots) - degree - 1
+        B = BSpline.construct_fast(np.asarray(knots, dtype=float), _eye(n), degree)(params)
     else:
         B = basis_matrices(knots, params, degree)[0]
     single = B.ndim == 2

@@ -58,10 +58,16 @@ class CostResult:
         Weighted sum.
     terms : dict of str to ndarray, shape (P,)
         The unweighted normalised terms, keyed by :data:`TERMS`.
+    samples : dict of str to ndarray, or None
+        With ``cost(..., samples=True)``: what J saw at its samples, for observation features
+        without evaluating again: ``points`` (P, S, 3) m, ``kappa`` (P, S) 1/m,
+        ``clearance`` (P, S) m (exact below buffer + margin, larger values capped there
+        or beyond), ``residual`` (P, W) m (waypoint distance to the curve at its parameter).
     """
 
     total: np.ndarray
     terms: dict[str, np.ndarray]
+    samples: dict[str, np.ndarray] | None = None
 
 
 def menger_curvature(points: np.ndarray) -> np.ndarray:
@@ -110,44 +116,53 @@ def _terms_from_samples(
     at_waypoints: np.ndarray,
     knots: np.ndarray,
     degree: int,
+    samples: bool = False,
 ) -> CostResult:
     """The term formulas, shared by cubic batches and polylines. Arrays are ``(P, S, ...)``."""
     cfg = problem.cost_config
-    lim = cfg.limits
-    w = cfg.weights
     m = cfg.clearance_margin_m
     L = ds.sum(axis=-1)
     dev = at_waypoints - problem.waypoints
-    data = (dev * dev).sum(axis=-1).mean(axis=-1) / cfg.data_scale_m**2
-    curvature = (kappa * kappa * ds).sum(axis=-1) / (
-        cfg.curvature_scale_per_m**2 * problem.raw_length_m
-    )
-    viol = (
-        np.maximum(vel / lim.v_max_mps - 1.0, 0.0) ** 2
-        + np.maximum(acc / lim.a_max_mps2 - 1.0, 0.0) ** 2
-        + np.maximum(kappa / lim.kappa_max_per_m - 1.0, 0.0) ** 2
-    )
-    dynamics = (viol * ds).sum(axis=-1) / np.maximum(L, 1e-9)
-    length = L / problem.raw_length_m
-    knot = np.broadcast_to(_knot_term(knots, degree), L.shape)
+    sq_dev = np.einsum("...i,...i->...", dev, dev)
+    # Dynamics: speed, acceleration and curvature ratios to their limits, stacked.
+    ratio = np.stack([vel, acc, kappa]) * problem.limit_scale - 1.0
+    np.maximum(ratio, 0.0, out=ratio)
+    viol = np.einsum("k...,k...->...", ratio, ratio)
     clearance = problem.band.distance(points)
-    x = np.maximum(problem.scenario.buffer + m - clearance, 0.0) / m
-    y = np.maximum(-problem.scenario.bounds_distance(points), 0.0) / m
-    obstacle = ((_penalty(x) + _penalty(y)) * ds).sum(axis=-1) / m
-    terms = {
-        "data": data,
-        "curvature": curvature,
-        "dynamics": dynamics,
-        "length": length,
-        "knots": np.array(knot, dtype=float),
-        "obstacle": obstacle,
-    }
-    total = sum(getattr(w, name) * terms[name] for name in TERMS)
-    return CostResult(total=np.asarray(total, dtype=float), terms=terms)
+    # Clearance band and airspace: penetration depths in margins, stacked.
+    depth = np.stack(
+        [problem.scenario.buffer + m - clearance, -problem.scenario.bounds_distance(points)]
+    )
+    np.maximum(depth, 0.0, out=depth)
+    depth *= 1.0 / m
+    d2 = depth * depth
+    pen = np.einsum("k...,k...->...", d2, 1.0 + d2)
+    table = np.stack(
+        [
+            sq_dev.mean(axis=-1) * (1.0 / cfg.data_scale_m**2),
+            np.einsum("...s,...s->...", kappa * kappa, ds) * problem.curvature_norm,
+            np.einsum("...s,...s->...", viol, ds) / np.maximum(L, 1e-9),
+            L * (1.0 / problem.raw_length_m),
+            np.broadcast_to(_knot_term(knots, degree), L.shape),
+            np.einsum("...s,...s->...", pen, ds) * (1.0 / m),
+        ],
+        axis=-1,
+    )  # (P, 6)
+    total = table @ problem.weight_vector
+    terms = {name: table[..., i] for i, name in enumerate(TERMS)}
+    extra = None
+    if samples:
+        extra = {"points": points, "kappa": kappa, "clearance": clearance,
+                 "residual": np.sqrt(sq_dev)}
+    return CostResult(total=total, terms=terms, samples=extra)
 
 
 def cost(
-    problem: Problem, knots: np.ndarray, control_points: np.ndarray, degree: int = 3
+    problem: Problem,
+    knots: np.ndarray,
+    control_points: np.ndarray,
+    degree: int = 3,
+    samples: bool = False,
 ) -> CostResult:
     """J for one spline or a batch, in one vectorised pass.
 
@@ -158,6 +173,8 @@ def cost(
     knots : ndarray, shape (m,) or (P, m)
     control_points : ndarray, shape (n, 3) or (P, n, 3)
     degree : int
+    samples : bool
+        Also return the per-sample quantities (:attr:`CostResult.samples`).
 
     Returns
     -------
@@ -174,17 +191,18 @@ def cost(
     if knots.ndim == 1:
         knots, X, V, A = knots[None], X[None], V[None], A[None]
     X, at_wp, V, A = X[:, :S], X[:, S:], V[:, :S], A[:, :S]
-    sp = np.sqrt((V * V).sum(axis=-1))
+    VV = np.einsum("...i,...i->...", V, V)
+    VA = np.einsum("...i,...i->...", V, A)
+    AA = np.einsum("...i,...i->...", A, A)
+    sp = np.sqrt(VV)
     ds = problem.sample_weights * sp
-    L = ds.sum(axis=-1, keepdims=True)
-    VA = (V * A).sum(axis=-1)
-    AA = (A * A).sum(axis=-1)
-    h = np.maximum(sp * sp * AA - VA * VA, 0.0)
-    kappa = np.sqrt(h) / np.maximum(sp, 1e-9) ** 3
-    T = L / problem.cost_config.limits.v_cruise_mps
-    vel = sp / T
-    acc = np.sqrt(AA) / (T * T)
-    return _terms_from_samples(problem, X, ds, kappa, vel, acc, at_wp, knots, degree)
+    # T = L / v_cruise, so v = |C'| / T and a = |C''| / T^2.
+    inv_T = problem.cost_config.limits.v_cruise_mps / ds.sum(axis=-1, keepdims=True)
+    kappa = np.sqrt(np.maximum(VV * AA - VA * VA, 0.0)) / np.maximum(VV * sp, 1e-27)
+    return _terms_from_samples(
+        problem, X, ds, kappa, sp * inv_T, np.sqrt(AA) * (inv_T * inv_T), at_wp, knots,
+        degree, samples,
+    )
 
 
 def _polyline_cost(problem: Problem, knots: np.ndarray, c: np.ndarray) -> CostResult:

@@ -21,7 +21,7 @@ from uav_spline_env.bspline import (
     uniform_knots,
 )
 from uav_spline_env.config import CostConfig, SplineConfig
-from uav_spline_env.cost import CostResult, cost
+from uav_spline_env.cost import TERMS, CostResult, cost
 from uav_spline_env.planner import PlannerConfig, raw_waypoints
 from uav_spline_env.world import ClearanceBand, Scenario  # noqa: F401 - ClearanceBand: docs
 
@@ -53,6 +53,9 @@ class Problem:
         ``sample_params`` then ``params``: everything the cost evaluates, in one pass.
     band : ClearanceBand
         Exact clearance within buffer + margin, used by the obstacle term.
+    limit_scale, curvature_norm, weight_vector
+        Constants of the cost (inverse UAV limits, curvature normaliser, term weights in
+        :data:`~uav_spline_env.cost.TERMS` order).
     """
 
     scenario: Scenario
@@ -80,6 +83,16 @@ class Problem:
         object.__setattr__(self, "eval_params", np.concatenate([u, params]))
         reach = self.scenario.buffer + self.cost_config.clearance_margin_m
         object.__setattr__(self, "band", self.scenario.clearance_band(reach))
+        # Constants of the cost, computed once.
+        cfg = self.cost_config
+        lim = cfg.limits
+        scale = np.array([1 / lim.v_max_mps, 1 / lim.a_max_mps2, 1 / lim.kappa_max_per_m])
+        object.__setattr__(self, "limit_scale", scale.reshape(3, 1, 1))
+        norm = 1.0 / (cfg.curvature_scale_per_m**2 * self.raw_length_m)
+        object.__setattr__(self, "curvature_norm", norm)
+        w = cfg.weights
+        weights = np.array([getattr(w, name) for name in TERMS])
+        object.__setattr__(self, "weight_vector", weights)
 
     @classmethod
     def from_scenario(
@@ -150,9 +163,11 @@ class Problem:
         """The pinned least-squares spline for one interior knot vector."""
         return Spline(self.full_knots(interior), self.fit(interior), self.degree)
 
-    def cost(self, knots: np.ndarray, control_points: np.ndarray) -> CostResult:
+    def cost(
+        self, knots: np.ndarray, control_points: np.ndarray, samples: bool = False
+    ) -> CostResult:
         """J of one spline or a batch (full knot vectors); see :func:`uav_spline_env.cost.cost`."""
-        return cost(self, knots, control_points, self.degree)
+        return cost(self, knots, control_points, self.degree, samples)
 
     def cost_of_knots(self, interior: np.ndarray) -> tuple[CostResult, np.ndarray]:
         """Fit and score a batch of interior knot vectors in one call (the GA's fitness).

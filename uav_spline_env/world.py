@@ -117,8 +117,9 @@ class Scenario:
     def bounds_distance(self, points: np.ndarray) -> np.ndarray:
         """Distance from each point to the airspace boundary, m, negative outside; ``(...,)``."""
         p = np.asarray(points, dtype=float)
-        b = self._bounds
-        return np.minimum(p - b[:, 0], b[:, 1] - p).min(axis=-1)
+        d = np.minimum(p - self._bounds[:, 0], self._bounds[:, 1] - p)
+        # Three elementwise minima: a reduction over a trailing axis of 3 is slow in numpy.
+        return np.minimum(np.minimum(d[..., 0], d[..., 1]), d[..., 2])
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
@@ -303,21 +304,26 @@ class ClearanceBand:
         )
         lo = lo.reshape(-1, 2)
         hi = lo + cell
-        # Horizontal distance from each cell rectangle to each footprint.
-        cyl = _rect_gap(lo[:, None, :], hi[:, None, :], field.cyl_xy, field.cyl_xy) - field.cyl_r
-        box = _rect_gap(
-            lo[:, None, :],
-            hi[:, None, :],
-            field.box_c[:, :2] - field.box_h[:, :2],
-            field.box_c[:, :2] + field.box_h[:, :2],
-        )
-        self.cyl_cols = np.stack(
-            [field.cyl_xy[:, 0], field.cyl_xy[:, 1], field.cyl_r, field.cyl_zc, field.cyl_hz]
-        )
-        self.box_cols = np.ascontiguousarray(np.c_[field.box_c, field.box_h].T)
+        # Every obstacle as a vertical extrusion of a rounded rectangle: centre (cx, cy),
+        # half-sides (hx, hy), corner radius r, mid-height cz and half-height hz. A cylinder
+        # is (hx, hy) = 0 with r its radius, a box has r = 0; one exact formula covers both.
+        cols = [
+            np.r_[field.cyl_xy[:, 0], field.box_c[:, 0]],
+            np.r_[field.cyl_xy[:, 1], field.box_c[:, 1]],
+            np.r_[np.zeros(field.n_cylinders), field.box_h[:, 0]],
+            np.r_[np.zeros(field.n_cylinders), field.box_h[:, 1]],
+            np.r_[field.cyl_r, np.zeros(field.n_boxes)],
+            np.r_[field.cyl_zc, field.box_c[:, 2]],
+            np.r_[field.cyl_hz, field.box_h[:, 2]],
+        ]
+        self.params = np.stack(cols) if len(field) else np.zeros((7, 0))
+        cx, cy, hx, hy, r = self.params[:5]
+        # Horizontal distance from each cell rectangle to each footprint's rectangle core,
+        # minus the corner radius: <= reach means the obstacle can be within reach.
+        o_lo, o_hi = np.c_[cx - hx, cy - hy], np.c_[cx + hx, cy + hy]
+        gap = _rect_gap(lo[:, None, :], hi[:, None, :], o_lo, o_hi) - r
         # Candidate lists per cell in compressed form: cell i owns entries start[i]:start[i+1].
-        self.cyl_start, self.cyl_index = _compressed(cyl <= reach)
-        self.box_start, self.box_index = _compressed(box <= reach)
+        self.start, self.index = _compressed(gap <= reach)
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Banded least signed distance, shape ``points.shape[:-1]`` (see class notes)."""
@@ -331,27 +337,21 @@ class ClearanceBand:
         cell = fx.astype(np.intp) * ny + fy.astype(np.intp)
         best = np.full(x.shape, np.inf)
         # Only (point, candidate) pairs that exist are computed: most cells are empty.
-        pt, j, has, seg = _pairs(cell, self.cyl_start, self.cyl_index)
+        pt, j, has, seg = _pairs(cell, self.start, self.index)
         if len(pt):
-            cx, cy, r, zc, hz = np.take(self.cyl_cols, j, axis=1)
-            xp, yp, zp = x[pt], y[pt], z[pt]
-            dr = np.hypot(xp - cx, yp - cy) - r
-            dz = np.abs(zp - zc) - hz
-            d = np.hypot(np.maximum(dr, 0.0), np.maximum(dz, 0.0)) + np.minimum(
-                np.maximum(dr, dz), 0.0
-            )
-            best[has] = np.minimum(best[has], np.minimum.reduceat(d, seg))
-        pt, j, has, seg = _pairs(cell, self.box_start, self.box_index)
-        if len(pt):
-            cx, cy, cz, hx, hy, hz = np.take(self.box_cols, j, axis=1)
+            cx, cy, hx, hy, r, cz, hz = np.take(self.params, j, axis=1)
             qx = np.abs(x[pt] - cx) - hx
             qy = np.abs(y[pt] - cy) - hy
-            qz = np.abs(z[pt] - cz) - hz
-            out = np.sqrt(
-                np.maximum(qx, 0.0) ** 2 + np.maximum(qy, 0.0) ** 2 + np.maximum(qz, 0.0) ** 2
+            d2 = (
+                np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
+                + np.minimum(np.maximum(qx, qy), 0.0)
+                - r
             )
-            d = out + np.minimum(np.maximum(np.maximum(qx, qy), qz), 0.0)
-            best[has] = np.minimum(best[has], np.minimum.reduceat(d, seg))
+            qz = np.abs(z[pt] - cz) - hz
+            d = np.hypot(np.maximum(d2, 0.0), np.maximum(qz, 0.0)) + np.minimum(
+                np.maximum(d2, qz), 0.0
+            )
+            best[has] = np.minimum.reduceat(d, seg)
         return best.reshape(shape)
 
 
@@ -377,9 +377,9 @@ def _pairs(
     total = int(run_start[-1] + cnt[-1]) if len(cnt) else 0
     has = cnt > 0
     pt = np.repeat(np.arange(len(cell)), cnt)
-    # Position of each pair inside its point's run, added to the run's start in `index`.
-    offset = np.arange(total) - np.repeat(run_start, cnt)
-    return pt, index[np.repeat(lo, cnt) + offset], has, run_start[has]
+    # Pair i of point p sits at index[lo[p] + (i - run_start[p])].
+    j = index[np.arange(total) + np.repeat(lo - run_start, cnt)]
+    return pt, j, has, run_start[has]
 
 
 def _rect_gap(lo: np.ndarray, hi: np.ndarray, olo: np.ndarray, ohi: np.ndarray) -> np.ndarray:

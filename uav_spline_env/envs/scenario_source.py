@@ -1,0 +1,412 @@
+"""Where episodes come from: scenario banks, per-scenario prepared data and its cache.
+
+Shared by :mod:`~uav_spline_env.envs.uav_spline`, :mod:`~uav_spline_env.envs.uav_spline_place`
+and :mod:`~uav_spline_env.envs.vector`.
+
+* :class:`ScenarioSource` — the scenarios an env draws from on ``reset``: by default the
+  first ``bank_size`` :func:`~uav_spline_env.scenarios.paper_like` seeds of a split
+  (``"train"``: :data:`~uav_spline_env.scenarios.TRAIN_SEEDS` 1000-8999, ``"test"``:
+  :data:`~uav_spline_env.scenarios.TEST_SEEDS` 9000-9999), so policies are evaluated on seeds
+  they never trained on; or an explicit list / a named suite.
+* :class:`PreparedScenario` — everything an episode needs that does not depend on the actions:
+  the :class:`~uav_spline_env.problem.Problem`, the chord-length fit and its cost ``J0``, and the
+  observation features of the raw path and of the chord spline. Built lazily (the first build
+  of a scenario plans its raw path, 0.1-2 s; the planner caches plans on disk) and cached per
+  process (:func:`prepare`), so a reset from a warm bank is a dictionary look-up.
+* :class:`SplineFeaturizer` — the per-bin features of a spline for the observation.
+
+Observation features are resampled along the spline parameter ``u`` into ``n_bins`` equal
+bins, so their size does not depend on the waypoint or obstacle count.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections import OrderedDict
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Union
+
+import numpy as np
+
+from uav_spline_env.config import CostConfig, SplineConfig, preset
+from uav_spline_env.cost import TERMS, CostResult
+from uav_spline_env.io import load_scenario, scenario_from_dict
+from uav_spline_env.problem import Problem
+from uav_spline_env.scenarios import SUITES, TEST_SEEDS, TRAIN_SEEDS, paper_like, suite
+from uav_spline_env.world import Scenario
+
+__all__ = [
+    "N_BINS",
+    "PATH_FEATURES",
+    "SPLINE_FEATURES",
+    "PreparedScenario",
+    "ScenarioLike",
+    "ScenarioSource",
+    "SplineFeaturizer",
+    "as_scenario",
+    "clear_cache",
+    "cost_config_from",
+    "prepare",
+]
+
+logger = logging.getLogger(__name__)
+
+#: Something that names one scenario: the object, a scenario-file dict, or a file path.
+ScenarioLike = Union[Scenario, Mapping, str, os.PathLike]  # noqa: UP007 - runtime alias
+
+#: Default number of parameter bins of the per-bin observation features.
+N_BINS = 16
+
+#: Per-bin features of the raw path, in column order.
+PATH_FEATURES = ("turn", "density", "clearance")
+#: Per-bin features of the current spline, in column order.
+SPLINE_FEATURES = ("curvature", "clearance", "deviation")
+
+#: Samples of the raw polyline per bin for its clearance feature.
+RAW_SAMPLES_PER_BIN = 8
+#: Clearance (beyond the buffer) that maps to tanh(1) in the raw-path clearance feature, m.
+RAW_CLEARANCE_SCALE_M = 50.0
+
+#: Most prepared scenarios kept in the process-wide cache.
+CACHE_SIZE = 512
+
+_SPLITS = {"train": TRAIN_SEEDS, "test": TEST_SEEDS}
+
+
+def as_scenario(item: ScenarioLike) -> Scenario:
+    """A :class:`Scenario` from the object itself, a scenario-file dict or a file path.
+
+    Raises
+    ------
+    ScenarioError
+        An invalid dict or file (one-line message naming the source and the field).
+    TypeError
+        Anything else.
+    """
+    if isinstance(item, Scenario):
+        return item
+    if isinstance(item, Mapping):
+        return scenario_from_dict(dict(item))
+    if isinstance(item, str | os.PathLike):
+        return load_scenario(Path(item))
+    raise TypeError(
+        f"scenario must be a Scenario, a scenario dict or a file path, got {type(item).__name__}"
+    )
+
+
+def cost_config_from(cost: str | CostConfig) -> CostConfig:
+    """A :class:`CostConfig` from a preset name (:data:`~uav_spline_env.config.PRESETS`)."""
+    if isinstance(cost, CostConfig):
+        return cost
+    if isinstance(cost, str):
+        return preset(cost)
+    raise TypeError(f"cost must be a preset name or a CostConfig, got {type(cost).__name__}")
+
+
+def _bin_index(u: np.ndarray, n_bins: int) -> np.ndarray:
+    return np.minimum((np.asarray(u) * n_bins).astype(np.intp), n_bins - 1)
+
+
+def _bin_table(u: np.ndarray, n_bins: int) -> np.ndarray:
+    """Padded ``(n_bins, K)`` indices into ``u`` per bin; padding points at index ``len(u)``."""
+    b = _bin_index(u, n_bins)
+    counts = np.bincount(b, minlength=n_bins)
+    table = np.full((n_bins, max(int(counts.max()), 1)), len(u), dtype=np.intp)
+    for i in range(n_bins):
+        idx = np.flatnonzero(b == i)
+        table[i, : len(idx)] = idx
+    return table
+
+
+def _turning_angles(points: np.ndarray) -> np.ndarray:
+    """Turning angle at each vertex of a polyline, rad, shape ``(W,)`` (0 at the ends)."""
+    a = np.zeros(len(points))
+    if len(points) < 3:
+        return a
+    d1 = np.diff(points, axis=0)
+    n = np.linalg.norm(d1, axis=1)
+    ok = n > 1e-12
+    e = np.divide(d1, n[:, None], out=np.zeros_like(d1), where=ok[:, None])
+    cos = np.clip((e[:-1] * e[1:]).sum(axis=1), -1.0, 1.0)
+    a[1:-1] = np.where(ok[:-1] & ok[1:], np.arccos(cos), 0.0)
+    return a
+
+
+def path_features(problem: Problem, n_bins: int = N_BINS) -> np.ndarray:
+    """Per-bin features of the raw path, all in [-1, 1], shape ``(n_bins, 3)``.
+
+    Columns (:data:`PATH_FEATURES`):
+
+    * ``turn`` — largest turning angle of a waypoint in the bin / pi, in [0, 1].
+    * ``density`` — ``tanh(count / mean_count - 1)`` of the waypoints in the bin: where the
+      raw track is dense in ``u`` (short segments), chord-length knots cluster.
+    * ``clearance`` — ``tanh((d - buffer) / 50 m)`` with ``d`` the least exact clearance of
+      the raw polyline sampled in the bin.
+    """
+    u, wp = problem.params, problem.waypoints
+    b = _bin_index(u, n_bins)
+    turn = np.zeros(n_bins)
+    np.maximum.at(turn, b, _turning_angles(wp) / np.pi)
+    counts = np.bincount(b, minlength=n_bins).astype(float)
+    density = np.tanh(counts / (len(u) / n_bins) - 1.0)
+    su = (np.arange(n_bins * RAW_SAMPLES_PER_BIN) + 0.5) / (n_bins * RAW_SAMPLES_PER_BIN)
+    keep = np.r_[True, np.diff(u) > 0]
+    pts = np.stack([np.interp(su, u[keep], wp[keep, i]) for i in range(3)], axis=-1)
+    d = problem.scenario.signed_distance(pts)
+    d = np.minimum(d, problem.scenario.buffer + 10.0 * RAW_CLEARANCE_SCALE_M)  # inf-safe
+    dmin = d.reshape(n_bins, RAW_SAMPLES_PER_BIN).min(axis=1)
+    clearance = np.tanh((dmin - problem.scenario.buffer) / RAW_CLEARANCE_SCALE_M)
+    return np.stack([turn, density, clearance], axis=-1)
+
+
+class SplineFeaturizer:
+    """Per-bin features of splines on one problem, for the observation.
+
+    Parameters
+    ----------
+    problem : Problem
+    n_bins : int
+
+    Notes
+    -----
+    Columns (:data:`SPLINE_FEATURES`), each in [-1, 1]:
+
+    * ``curvature`` — ``tanh(sqrt(max kappa / kappa_max))`` over the cost's samples in the
+      bin (``kappa_max`` from the problem's :class:`~uav_spline_env.config.UavLimits`; the
+      square root spreads the typical ``kappa << kappa_max``; 0.76 at the limit).
+    * ``clearance`` — ``tanh((min(d, b + m) - b) / m)`` with ``d`` the banded exact clearance
+      (:class:`~uav_spline_env.world.ClearanceBand`, exact up to ``b + m``), ``b`` the buffer
+      and ``m`` the cost's clearance margin: -1 deep inside an obstacle, 0 on the buffer,
+      tanh(1) beyond the band.
+    * ``deviation`` — ``tanh(max |C(u_i) - p_i| / (3 data_scale_m))`` over the waypoints
+      ``p_i`` whose parameter ``u_i`` is in the bin (0 for a bin without waypoints).
+
+    These are observation features only; J and its terms come from ``problem.cost``.
+    """
+
+    def __init__(self, problem: Problem, n_bins: int = N_BINS) -> None:
+        self.problem = problem
+        self.n_bins = int(n_bins)
+        # The cost's samples are sorted in u, so each bin is a contiguous run of them.
+        bins = _bin_index(problem.sample_params, self.n_bins)
+        self.starts = np.searchsorted(bins, np.arange(self.n_bins))
+        self.table = _bin_table(problem.params, self.n_bins)
+        cfg = problem.cost_config
+        self.inv_kappa = 1.0 / cfg.limits.kappa_max_per_m
+        self.buffer = problem.scenario.buffer
+        self.margin = cfg.clearance_margin_m
+        self.inv_data = 1.0 / (3.0 * cfg.data_scale_m)
+
+    def __call__(self, result: CostResult) -> np.ndarray:
+        """Features from what the cost saw (``problem.cost(..., samples=True)``).
+
+        Parameters
+        ----------
+        result : CostResult
+            With ``samples`` for ``P`` splines.
+
+        Returns
+        -------
+        ndarray, shape (P, n_bins, 3)
+        """
+        smp = result.samples
+        if smp is None:
+            raise ValueError("SplineFeaturizer needs problem.cost(..., samples=True)")
+        kmax = np.maximum.reduceat(smp["kappa"], self.starts, axis=-1)
+        curv = np.tanh(np.sqrt(kmax * self.inv_kappa))
+        d = np.minimum(smp["clearance"], self.buffer + self.margin)
+        dmin = np.minimum.reduceat(d, self.starts, axis=-1)
+        clear = np.tanh((dmin - self.buffer) / self.margin)
+        dev = smp["residual"]
+        dev = np.concatenate([dev, np.zeros(dev.shape[:-1] + (1,))], axis=-1)  # padding slot
+        devmax = np.tanh(dev[..., self.table].max(axis=-1) * self.inv_data)
+        return np.stack([curv, clear, devmax], axis=-1)
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedScenario:
+    """A scenario made ready for episodes (built by :func:`prepare`, read-only arrays).
+
+    Attributes
+    ----------
+    problem : Problem
+    chord_knots : ndarray, shape (q,)
+        Chord-length interior knots (the starting state and the ``UavSplinePlace`` baseline).
+    chord_full_knots : ndarray, shape (q + 2 degree + 2,)
+    chord_control_points : ndarray, shape (n, 3)
+        The pinned least-squares fit on the chord knots, m.
+    j0 : float
+        J of the chord fit: the reward normaliser.
+    terms0 : dict of str to float
+        Its unweighted terms.
+    path_features : ndarray, shape (n_bins, 3)
+        :func:`path_features`.
+    chord_features : ndarray, shape (n_bins, 3)
+        :class:`SplineFeaturizer` of the chord fit.
+    featurizer : SplineFeaturizer
+    """
+
+    problem: Problem
+    chord_knots: np.ndarray
+    chord_full_knots: np.ndarray
+    chord_control_points: np.ndarray
+    j0: float
+    terms0: dict[str, float]
+    path_features: np.ndarray
+    chord_features: np.ndarray
+    featurizer: SplineFeaturizer
+
+    @property
+    def name(self) -> str:
+        return self.problem.scenario.name
+
+
+def _build(
+    scenario: Scenario, spline: SplineConfig, cost: CostConfig, n_bins: int
+) -> PreparedScenario:
+    problem = Problem.from_scenario(scenario, spline=spline, cost_config=cost)
+    knots = problem.chord_knots()
+    full = problem.full_knots(knots)
+    c = problem.fit(knots)
+    res = problem.cost(full, c, samples=True)
+    j0 = float(res.total[0])
+    if not (np.isfinite(j0) and j0 > 0):
+        raise RuntimeError(f"{scenario.name}: chord fit has invalid cost J0={j0!r}")
+    featurizer = SplineFeaturizer(problem, n_bins)
+    arrays = [knots, full, c, path_features(problem, n_bins), featurizer(res)[0]]
+    for a in arrays:
+        a.setflags(write=False)
+    return PreparedScenario(
+        problem=problem,
+        chord_knots=arrays[0],
+        chord_full_knots=arrays[1],
+        chord_control_points=arrays[2],
+        j0=j0,
+        terms0={t: float(res.terms[t][0]) for t in TERMS},
+        path_features=arrays[3],
+        chord_features=arrays[4],
+        featurizer=featurizer,
+    )
+
+
+_CACHE: OrderedDict[tuple, PreparedScenario] = OrderedDict()
+
+
+def prepare(
+    scenario: Scenario,
+    spline: SplineConfig | None = None,
+    cost: CostConfig | None = None,
+    n_bins: int = N_BINS,
+) -> PreparedScenario:
+    """The :class:`PreparedScenario` of a scenario, from the process-wide LRU cache.
+
+    The cache is keyed by scenario *content* (``Scenario`` is a frozen dataclass) and the
+    settings, so envs in one process share the work; it holds :data:`CACHE_SIZE` entries.
+    """
+    spline = spline or SplineConfig()
+    cost = cost or CostConfig()
+    try:
+        key: tuple | None = (scenario, spline, cost, int(n_bins))
+        hash(key)
+    except TypeError:  # a scenario built by hand with lists: usable, just not cached
+        key = None
+    if key is not None and key in _CACHE:
+        _CACHE.move_to_end(key)
+        return _CACHE[key]
+    entry = _build(scenario, spline, cost, n_bins)
+    logger.debug("prepared %s: J0=%.4g", scenario.name, entry.j0)
+    if key is not None:
+        _CACHE[key] = entry
+        while len(_CACHE) > CACHE_SIZE:
+            _CACHE.popitem(last=False)
+    return entry
+
+
+def clear_cache() -> None:
+    """Forget every prepared scenario of this process (the planner's caches are left alone)."""
+    _CACHE.clear()
+
+
+class ScenarioSource:
+    """The scenarios an environment draws from, prepared lazily and kept per index.
+
+    Parameters
+    ----------
+    split : {"train", "test"}
+        Seed range of the default bank: ``paper_like(seed)`` for the first ``bank_size`` seeds
+        of :data:`~uav_spline_env.scenarios.TRAIN_SEEDS` (1000-8999) or
+        :data:`~uav_spline_env.scenarios.TEST_SEEDS` (9000-9999).
+    bank_size : int
+        Number of bank scenarios, 1 to the size of the split.
+    scenarios : str or sequence of ScenarioLike, optional
+        Replaces the bank: a suite name (:data:`uav_spline_env.scenarios.SUITES`) or a list of
+        scenarios / scenario dicts / file paths (or a single one).
+    spline : SplineConfig
+    cost : CostConfig
+    n_bins : int
+    """
+
+    def __init__(
+        self,
+        split: str = "train",
+        bank_size: int = 32,
+        scenarios: str | ScenarioLike | Sequence[ScenarioLike] | None = None,
+        *,
+        spline: SplineConfig | None = None,
+        cost: CostConfig | None = None,
+        n_bins: int = N_BINS,
+    ) -> None:
+        self.spline = spline or SplineConfig()
+        self.cost = cost or CostConfig()
+        self.n_bins = int(n_bins)
+        self._items: list[ScenarioLike | int]
+        if scenarios is None:
+            if split not in _SPLITS:
+                raise ValueError(f"split must be 'train' or 'test', got {split!r}")
+            seeds = _SPLITS[split]
+            if not 1 <= int(bank_size) <= len(seeds):
+                raise ValueError(f"bank_size must be in 1..{len(seeds)}, got {bank_size!r}")
+            self.description = f"paper_like seeds {seeds[0]}..{seeds[0] + bank_size - 1} ({split})"
+            self._items = list(seeds[: int(bank_size)])
+        elif isinstance(scenarios, str) and scenarios in SUITES:
+            self.description = f"suite {scenarios!r}"
+            self._items = list(suite(scenarios))
+        else:
+            if isinstance(scenarios, Scenario | Mapping | str | os.PathLike):
+                scenarios = [scenarios]
+            self._items = [as_scenario(s) for s in scenarios]  # validate files up front
+            if not self._items:
+                raise ValueError("scenarios must not be empty")
+            self.description = f"{len(self._items)} given scenario(s)"
+        self._prepared: list[PreparedScenario | None] = [None] * len(self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __getitem__(self, index: int) -> PreparedScenario:
+        """The prepared scenario at ``index`` (planned and cached on first use)."""
+        entry = self._prepared[index]
+        if entry is None:
+            item = self._items[index]
+            scenario = paper_like(item) if isinstance(item, int) else as_scenario(item)
+            entry = prepare(scenario, self.spline, self.cost, self.n_bins)
+            self._prepared[index] = entry
+        return entry
+
+    def sample(self, rng: np.random.Generator) -> PreparedScenario:
+        """One prepared scenario drawn uniformly with ``rng``."""
+        return self[int(rng.integers(len(self._items)))]
+
+    def prepare(self, scenario: ScenarioLike) -> PreparedScenario:
+        """A scenario outside the bank, with this source's settings."""
+        return prepare(as_scenario(scenario), self.spline, self.cost, self.n_bins)
+
+    def __getstate__(self) -> dict:
+        # Pickles carry the recipe, not the prepared problems: a worker rebuilds (from the
+        # planner's disk cache) what it uses.
+        state = dict(self.__dict__)
+        state["_prepared"] = [None] * len(self._items)
+        return state

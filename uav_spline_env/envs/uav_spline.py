@@ -1,0 +1,538 @@
+"""``UavSpline-v0``: refine a B-spline UAV path step by step (move knots / control points)."""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.error import ResetNeeded
+
+from uav_spline_env.bspline import Spline, evaluate_batch
+from uav_spline_env.config import CostConfig, SplineConfig
+from uav_spline_env.cost import TERMS
+from uav_spline_env.envs.scenario_source import (
+    N_BINS,
+    PATH_FEATURES,
+    SPLINE_FEATURES,
+    PreparedScenario,
+    ScenarioLike,
+    ScenarioSource,
+    cost_config_from,
+)
+from uav_spline_env.problem import Problem
+
+__all__ = [
+    "ACTION_MODES",
+    "INFO_METRICS",
+    "REWARD_CLIP",
+    "REWARD_MODES",
+    "SplineEnvBase",
+    "check_action",
+    "UavSplineEnv",
+    "log_cost_ratio",
+]
+
+logger = logging.getLogger(__name__)
+
+ACTION_MODES = ("knots", "control_points", "both")
+REWARD_MODES = ("cost", "improvement", "linear")
+INFO_METRICS = ("final", "always", "never")
+
+#: ``cost`` rewards are ``log(J0 / J)`` clipped to ``[-REWARD_CLIP, REWARD_CLIP]``.
+REWARD_CLIP = 10.0
+#: Default episode length (``max_episode_steps`` of the registration).
+DEFAULT_MAX_EPISODE_STEPS = 50
+#: Curve samples drawn by ``render``.
+_RENDER_SAMPLES = 400
+
+
+def log_cost_ratio(j: float, j0: float) -> float:
+    """``log(j0 / j)`` clipped to ``[-REWARD_CLIP, REWARD_CLIP]``: 0 at the chord fit."""
+    return min(max(math.log(j0 / j), -REWARD_CLIP), REWARD_CLIP)
+
+
+def check_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """The action as float64 of ``shape``, clipped to [-1, 1]; NaN / inf raise ``ValueError``."""
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape != shape:
+        if a.size != math.prod(shape):
+            raise ValueError(f"action must have shape {shape}, got {a.shape}")
+        a = a.reshape(shape)
+    if not np.isfinite(a).all():
+        flat = a.ravel()
+        i = int(np.flatnonzero(~np.isfinite(flat))[0])
+        raise ValueError(f"action[{i}] is {flat[i]!r}: actions must be finite")
+    return np.minimum(np.maximum(a, -1.0), 1.0)  # a copy: the caller's array is left alone
+
+
+class SplineEnvBase(gym.Env[np.ndarray, np.ndarray]):
+    """Shared plumbing of the spline envs: scenario source, episode entry, info, rendering.
+
+    Subclasses define the spaces, ``reset`` and ``step``; see :class:`UavSplineEnv` for the
+    common arguments.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
+
+    def __init__(
+        self,
+        render_mode: str | None,
+        split: str,
+        bank_size: int,
+        scenarios: str | ScenarioLike | Sequence[ScenarioLike] | None,
+        n_control: int,
+        cost: str | CostConfig,
+        n_bins: int,
+        reward_mode: str,
+        info_metrics: str,
+        reward_modes: tuple[str, ...] = REWARD_MODES,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                f"got {render_mode!r}"
+            )
+        if reward_mode not in reward_modes:
+            raise ValueError(f"reward_mode must be one of {reward_modes}, got {reward_mode!r}")
+        if info_metrics not in INFO_METRICS:
+            raise ValueError(f"info_metrics must be one of {INFO_METRICS}, got {info_metrics!r}")
+        n_control = int(n_control)
+        if n_control < 5:
+            raise ValueError(f"n_control must be >= 5 (one interior knot), got {n_control}")
+        self.render_mode = render_mode
+        self.reward_mode = reward_mode
+        self.info_metrics = info_metrics
+        self.source = ScenarioSource(
+            split,
+            bank_size,
+            scenarios,
+            spline=SplineConfig(n_control=n_control),
+            cost=cost_config_from(cost),
+            n_bins=n_bins,
+        )
+        self.n_bins = int(n_bins)
+        self.n_control = n_control
+        self.n_interior = n_control - 4  # cubic: q = n - degree - 1
+        self.entry: PreparedScenario | None = None
+        self._fig = None  # human-mode window
+
+    # --- scenario selection ----------------------------------------------------------------
+
+    def _select(self, options: dict[str, Any] | None) -> PreparedScenario:
+        """The episode's scenario: ``options["scenario"]``, ``options["index"]`` or a draw."""
+        options = dict(options or {})
+        scenario = options.pop("scenario", None)
+        index = options.pop("index", None)
+        if options:
+            raise ValueError(f"unknown reset option(s) {sorted(options)}; use 'scenario', 'index'")
+        if scenario is not None and index is not None:
+            raise ValueError("give reset option 'scenario' or 'index', not both")
+        if scenario is not None:
+            return self.source.prepare(scenario)
+        if index is not None:
+            if not 0 <= int(index) < len(self.source):
+                raise ValueError(f"index must be in 0..{len(self.source) - 1}, got {index!r}")
+            return self.source[int(index)]
+        return self.source.sample(self.np_random)
+
+    @property
+    def problem(self) -> Problem:
+        """The current episode's :class:`~uav_spline_env.problem.Problem`."""
+        if self.entry is None:
+            raise ResetNeeded("call reset() before using the environment")
+        return self.entry.problem
+
+    # --- observation pieces ----------------------------------------------------------------
+
+    def _global_features(self, j: float, terms: dict[str, float], extra: Sequence[float]) -> list:
+        """``[log J0, log J/J0, terms..., *extra]`` squashed into [-1, 1] (see class docs)."""
+        j0 = self.entry.j0
+        out = [math.tanh(math.log1p(j0) / 8.0), math.tanh(math.log(j / j0) / 5.0)]
+        out += [math.tanh(0.5 * math.log1p(terms[t])) for t in TERMS]
+        out += list(extra)
+        return out
+
+    # --- info ------------------------------------------------------------------------------
+
+    def _info(self, terms: dict[str, float], j: float, final: bool) -> dict[str, Any]:
+        info: dict[str, Any] = {
+            "J": j,
+            "J0": self.entry.j0,
+            "terms": terms,
+            "scenario": self.entry.name,
+        }
+        if self.info_metrics == "always" or (final and self.info_metrics == "final"):
+            from uav_spline_env.evaluation import evaluate
+
+            ev = evaluate(self.entry.problem, self.current_spline())
+            info["metrics"] = ev.metrics.as_dict()
+            info["collision_free"] = bool(ev.collision_free)
+        return info
+
+    # --- rendering -------------------------------------------------------------------------
+
+    def current_spline(self) -> Spline:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def _frame(self) -> np.ndarray:
+        from uav_spline_env.plotting import figure_to_rgb, plot_scenario
+
+        s = self.current_spline()
+        u = np.linspace(0.0, 1.0, _RENDER_SAMPLES)
+        pts = evaluate_batch(s.knots, s.control_points, u, s.degree, 0)[0]
+        p = self.problem
+        fig = plot_scenario(
+            p.scenario, paths={"spline": pts}, raw=p.waypoints, title=self._render_title()
+        )
+        return figure_to_rgb(fig)
+
+    def _render_title(self) -> str:
+        return self.entry.name
+
+    def render(self) -> np.ndarray | None:
+        """``"rgb_array"``: a uint8 frame (H, W, 3), top and side view; ``"human"``: show it."""
+        if self.render_mode is None:
+            gym.logger.warn(
+                "render() called without a render_mode; pass render_mode='rgb_array' or 'human'"
+            )
+            return None
+        if self.entry is None:
+            raise ResetNeeded("call reset() before render()")
+        frame = self._frame()
+        if self.render_mode == "rgb_array":
+            return frame
+        import matplotlib.pyplot as plt
+
+        if self._fig is None or not plt.fignum_exists(self._fig.number):
+            self._fig = plt.figure(figsize=(frame.shape[1] / 100, frame.shape[0] / 100))
+            self._ax = self._fig.add_axes((0, 0, 1, 1))
+            self._ax.set_axis_off()
+            self._img = self._ax.imshow(frame)
+        else:
+            self._img.set_data(frame)
+        plt.pause(1.0 / self.metadata["render_fps"])
+        return None
+
+    def close(self) -> None:
+        if self._fig is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._fig)
+            self._fig = None
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        for k in ("_fig", "_ax", "_img"):  # GUI handles do not travel
+            state.pop(k, None)
+        state["_fig"] = None
+        return state
+
+
+class UavSplineEnv(SplineEnvBase):
+    r"""
+    ## Description
+
+    Iterative refinement of a smooth UAV path (Nikolaiev & Novotarskyi, IJISA 2025). A global
+    planner's jagged, collision-free polyline through a 3D obstacle world is approximated by a
+    clamped cubic B-spline with ``n_control`` control points; its quality is the shared cost
+    ``J`` (:mod:`uav_spline_env.cost`: data fidelity, curvature, dynamic feasibility, length,
+    knot regularity, obstacle clearance). Each episode starts from the chord-length knots and
+    their pinned least-squares fit; each step perturbs the knots and/or the control points and
+    the agent is rewarded for lowering ``J``. The env holds a
+    :class:`~uav_spline_env.problem.Problem` and calls ``problem.repair``, ``problem.fit`` and
+    ``problem.cost``; nothing about ``J`` is computed here.
+
+    ## Action Space
+
+    ``Box(-1, 1, (A,), float32)``; out-of-range values are clipped, NaN / inf raise
+    ``ValueError`` naming the index. With ``q = n_control - 4`` interior knots (10 by default):
+
+    | Mode               | A                 | Meaning                                        |
+    |--------------------|-------------------|------------------------------------------------|
+    | `"knots"` (default)| q                 | knot i moves by ``a_i * knot_step_fraction`` of|
+    |                    |                   | its gap to the right (``a_i > 0``) or left     |
+    |                    |                   | neighbour; then ``problem.repair`` (minimum    |
+    |                    |                   | spacing) and the pinned LSQ ``problem.fit``    |
+    | `"control_points"` | 3 (n_control - 2) | interior control-point offsets ``a *           |
+    |                    |                   | max_offset_step_m`` (x, y, z per point) added  |
+    |                    |                   | to the chord fit; ends pinned, knots fixed     |
+    | `"both"`           | q + 3 (n - 2)     | knots first, then offsets added to the refit   |
+
+    Control-point offsets accumulate over the episode and are clipped to
+    ``[-max_offset_m, max_offset_m]`` per coordinate.
+
+    ## Observation Space
+
+    ``Box(-1, 1, (D,), float32)``, the same size for any waypoint or obstacle count: per-bin
+    features resample the path along the spline parameter ``u`` into ``n_bins`` (16) equal bins,
+    bin-major (all features of bin 0, then bin 1, ...). Every value is clipped into the box.
+    ``env.unwrapped.obs_layout`` maps each block name to its slice.
+
+    | Block     | Size              | Component (all in [-1, 1])                                |
+    |-----------|-------------------|-----------------------------------------------------------|
+    | `knots`   | q                 | current interior knots, ``2 u - 1``                       |
+    | `path`    | 3 n_bins          | raw path per bin: ``turn`` (max turning angle / pi),      |
+    |           |                   | ``density`` (tanh(waypoints / mean - 1)), ``clearance``   |
+    |           |                   | (tanh((d - buffer) / 50 m), exact d on the polyline)      |
+    | `spline`  | 3 n_bins          | current spline per bin: ``curvature`` (tanh(sqrt(max      |
+    |           |                   | kappa / kappa_limit))), ``clearance`` (tanh((min(d, b + m)|
+    |           |                   | - b) / m), banded exact d, b buffer, m clearance margin), |
+    |           |                   | ``deviation`` (tanh(max waypoint error / 3 data_scale_m)) |
+    | `global`  | 9                 | tanh(log1p(J0) / 8), tanh(log(J / J0) / 5), then          |
+    |           |                   | tanh(log1p(term) / 2) for data, curvature, dynamics,      |
+    |           |                   | length, knots, obstacle, then the step fraction t / T     |
+    | `offsets` | 3 (n_control - 2) | only in the control-point modes: accumulated offsets /    |
+    |           |                   | max_offset_m                                              |
+
+    With the defaults ``D = 10 + 48 + 48 + 9 = 115`` (``"knots"``) or 151 (other modes).
+
+    ## Rewards
+
+    ``J0`` is the chord fit's ``J`` on the episode's scenario. A chord fit that collides can
+    have ``J0`` 1000x a collision-free ``J``, so ``-J / J0`` would be ~0 for every good path
+    and uninformative; rewards are therefore log-ratios, equally sensitive to a 10 %
+    improvement at any scale:
+
+    * `"cost"` (default): ``r_t = log(J0 / J_t)`` clipped to [-10, 10] — 0 at the chord fit,
+      positive when better; ``-log(J_t / J0)`` is "−J normalised by J0" on a log scale.
+    * `"improvement"`: ``r_t = c_t - c_{t-1}`` with ``c`` the `"cost"` reward (``c_0 = 0``), i.e.
+      ``log(J_{t-1} / J_t)`` away from the clip: the return telescopes to the final
+      ``log(J0 / J_T)``.
+    * `"linear"`: ``r_t = -min(J_t / J0, 10)`` (-1 at the chord fit).
+
+    Rewards are Python floats.
+
+    ## Starting State
+
+    A scenario is drawn uniformly with the env's ``np_random`` from the bank (default: the
+    first ``bank_size`` ``paper_like`` seeds of the ``split``); knots are the chord-length knots
+    (``problem.chord_knots()``), control points their pinned fit, offsets zero.
+    ``reset(options={"scenario": s})`` uses ``s`` (a ``Scenario``, scenario dict or file path)
+    for that episode, ``options={"index": i}`` bank entry ``i``.
+
+    ## Episode End
+
+    Never terminates; truncates after ``horizon`` steps (default 50). The registration's
+    ``max_episode_steps`` is also 50, so ``gymnasium.make``'s ``TimeLimit`` agrees; the env
+    truncates by itself too, because it needs the horizon for the step-fraction feature and
+    the final-step metrics. For another length pass both:
+    ``gymnasium.make(id, horizon=T, max_episode_steps=T)``.
+
+    ## Info
+
+    Every step: ``J``, ``J0``, ``terms`` (dict of the unweighted terms), ``scenario`` (name).
+    With ``info_metrics="final"`` (default) the last step of an episode also carries the exact
+    dense ``metrics`` (:class:`~uav_spline_env.metrics.Metrics` as a dict) and
+    ``collision_free`` from :func:`~uav_spline_env.evaluation.evaluate` (~20 ms, so not every
+    step); ``"always"`` adds them to every step and reset, ``"never"`` to none.
+
+    ## Arguments
+
+    ```python
+    >>> import gymnasium as gym
+    >>> env = gym.make("uav_spline_env:UavSpline-v0", action_mode="knots", bank_size=4)
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape
+    (115,)
+
+    ```
+
+    * ``render_mode``: ``None``, ``"rgb_array"`` or ``"human"``.
+    * ``action_mode``: ``"knots"`` (default), ``"control_points"``, ``"both"``.
+    * ``reward_mode``: ``"cost"`` (default), ``"improvement"``, ``"linear"``.
+    * ``split``: ``"train"`` (seeds 1000-8999, default) or ``"test"`` (9000-9999).
+    * ``bank_size``: scenarios in the bank (default 32; each is planned on first use).
+    * ``scenarios``: replaces the bank: a suite name or a list of scenarios / dicts / paths.
+    * ``n_control``: control points (default 14).
+    * ``cost``: cost preset name or :class:`~uav_spline_env.config.CostConfig` (default
+      ``"default"``).
+    * ``n_bins``: observation bins (default 16).
+    * ``knot_step_fraction``: largest knot move as a fraction of the neighbouring gap
+      (default 0.5, in (0, 1]).
+    * ``max_offset_step_m``: largest control-point offset per step and coordinate, m (10).
+    * ``max_offset_m``: largest accumulated offset per coordinate, m (200).
+    * ``horizon``: episode length in steps (default 50; see Episode End).
+    * ``info_metrics``: ``"final"`` (default), ``"always"``, ``"never"``.
+
+    ## Version History
+
+    * v0: Initial version.
+    """
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        *,
+        action_mode: str = "knots",
+        reward_mode: str = "cost",
+        split: str = "train",
+        bank_size: int = 32,
+        scenarios: str | ScenarioLike | Sequence[ScenarioLike] | None = None,
+        n_control: int = 14,
+        cost: str | CostConfig = "default",
+        n_bins: int = N_BINS,
+        knot_step_fraction: float = 0.5,
+        max_offset_step_m: float = 10.0,
+        max_offset_m: float = 200.0,
+        horizon: int = DEFAULT_MAX_EPISODE_STEPS,
+        info_metrics: str = "final",
+    ) -> None:
+        super().__init__(
+            render_mode,
+            split,
+            bank_size,
+            scenarios,
+            n_control,
+            cost,
+            n_bins,
+            reward_mode,
+            info_metrics,
+        )
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
+        if not 0.0 < knot_step_fraction <= 1.0:
+            raise ValueError(f"knot_step_fraction must be in (0, 1], got {knot_step_fraction!r}")
+        if not (max_offset_step_m > 0 and max_offset_m > 0):
+            raise ValueError("max_offset_step_m and max_offset_m must be > 0")
+        if int(horizon) < 1:
+            raise ValueError(f"horizon must be >= 1, got {horizon!r}")
+        self.action_mode = action_mode
+        self.knot_step_fraction = float(knot_step_fraction)
+        self.max_offset_step_m = float(max_offset_step_m)
+        self.max_offset_m = float(max_offset_m)
+        self.horizon = int(horizon)
+        self._moves_knots = action_mode in ("knots", "both")
+        self._moves_points = action_mode in ("control_points", "both")
+        q, B = self.n_interior, self.n_bins
+        n_off = 3 * (n_control - 2) if self._moves_points else 0
+        n_act = (q if self._moves_knots else 0) + (3 * (n_control - 2) if self._moves_points else 0)
+        self.action_space = spaces.Box(-1.0, 1.0, (n_act,), dtype=np.float32)
+        sizes = {
+            "knots": q,
+            "path": len(PATH_FEATURES) * B,
+            "spline": len(SPLINE_FEATURES) * B,
+            "global": 3 + len(TERMS),
+        }
+        if n_off:
+            sizes["offsets"] = n_off
+        self.obs_layout: dict[str, slice] = {}
+        start = 0
+        for name, size in sizes.items():
+            self.obs_layout[name] = slice(start, start + size)
+            start += size
+        self.observation_space = spaces.Box(-1.0, 1.0, (start,), dtype=np.float32)
+        self._act_shape = (n_act,)
+        # Episode state.
+        self._knots: np.ndarray | None = None
+        self._full: np.ndarray | None = None
+        self._points: np.ndarray | None = None
+        self._offsets = np.zeros((n_control - 2, 3))
+        self._pad = np.r_[0.0, np.zeros(q), 1.0]
+        self._t = 0
+        self._last_j = 0.0
+        self._last_c = 0.0
+
+    # --- gymnasium API ---------------------------------------------------------------------
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        self.entry = e = self._select(options)
+        self._knots = e.chord_knots.copy()
+        self._full = e.chord_full_knots
+        self._points = e.chord_control_points
+        self._offsets[:] = 0.0
+        self._t = 0
+        self._last_j = e.j0
+        self._last_c = 0.0
+        obs = self._observation(e.chord_features, e.j0, e.terms0)
+        info = self._info(dict(e.terms0), e.j0, False)
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        e = self.entry
+        if e is None:
+            raise ResetNeeded("call reset() before step()")
+        a = check_action(action, self._act_shape)
+        p = e.problem
+        q = self.n_interior
+        if self._moves_knots:
+            t = self._knots
+            ak = a[:q]
+            pad = self._pad  # [0, t, 1]
+            pad[1:-1] = t
+            gap = pad[1:] - pad[:-1]  # (q + 1,)
+            # Right gap for positive moves, left gap for negative ones: stays within neighbours.
+            move = ak * self.knot_step_fraction * np.where(ak > 0.0, gap[1:], gap[:-1])
+            t = p.repair(t + move)
+            self._knots = t
+            self._full = full = p.full_knots(t)
+            c = p.fit(t)
+        else:
+            full = self._full
+            c = e.chord_control_points
+        if self._moves_points:
+            off = self._offsets
+            off += a[-off.size :].reshape(off.shape) * self.max_offset_step_m
+            np.clip(off, -self.max_offset_m, self.max_offset_m, out=off)
+            c = c.copy()
+            c[1:-1] += off
+        self._points = c
+        res = p.cost(full, c, samples=True)
+        j = float(res.total[0])
+        if not (math.isfinite(j) and j > 0.0):  # the core guarantees this; fail loudly if not
+            raise RuntimeError(f"{e.name}: cost J={j!r} at step {self._t}; knots={self._knots}")
+        self._t += 1
+        truncated = self._t >= self.horizon
+        c_now = log_cost_ratio(j, e.j0)
+        if self.reward_mode == "cost":
+            reward = c_now
+        elif self.reward_mode == "improvement":
+            reward = c_now - self._last_c
+        else:
+            reward = -min(j / e.j0, REWARD_CLIP)
+        self._last_j, self._last_c = j, c_now
+        terms = {t: float(res.terms[t][0]) for t in TERMS}
+        obs = self._observation(e.featurizer(res)[0], j, terms)
+        info = self._info(terms, j, truncated)
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(reward), False, truncated, info
+
+    # --- helpers ---------------------------------------------------------------------------
+
+    def _observation(
+        self, spline_features: np.ndarray, j: float, terms: dict[str, float]
+    ) -> np.ndarray:
+        e = self.entry
+        lay = self.obs_layout
+        obs = np.empty(self.observation_space.shape, dtype=np.float32)
+        obs[lay["knots"]] = 2.0 * self._knots - 1.0
+        obs[lay["path"]] = e.path_features.ravel()
+        obs[lay["spline"]] = spline_features.ravel()
+        obs[lay["global"]] = self._global_features(j, terms, (self._t / self.horizon,))
+        if "offsets" in lay:
+            obs[lay["offsets"]] = self._offsets.ravel() / self.max_offset_m
+        return np.clip(obs, -1.0, 1.0, out=obs)
+
+    def current_spline(self) -> Spline:
+        """The current spline (full knots, control points in m, degree 3)."""
+        if self.entry is None:
+            raise ResetNeeded("call reset() before current_spline()")
+        return Spline(self._full, self._points, self.entry.problem.degree)
+
+    @property
+    def J(self) -> float:
+        """Cost of the current spline."""
+        return self._last_j
+
+    def _render_title(self) -> str:
+        return f"{self.entry.name}  step {self._t}/{self.horizon}  J={self._last_j:.4g}"

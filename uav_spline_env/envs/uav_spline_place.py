@@ -1,0 +1,279 @@
+"""``UavSplinePlace-v0``: place every interior knot of a B-spline UAV path in one action."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.error import ResetNeeded
+
+from uav_spline_env.bspline import Spline
+from uav_spline_env.config import CostConfig
+from uav_spline_env.cost import TERMS
+from uav_spline_env.envs.scenario_source import (
+    N_BINS,
+    PATH_FEATURES,
+    SPLINE_FEATURES,
+    ScenarioLike,
+)
+from uav_spline_env.envs.uav_spline import (
+    REWARD_CLIP,
+    SplineEnvBase,
+    check_action,
+    log_cost_ratio,
+)
+from uav_spline_env.problem import Problem
+
+__all__ = ["DEFAULT_ALPHA", "UavSplinePlaceEnv", "knots_from_action"]
+
+#: Default log-scale of the gap residuals: a gap can shrink or grow by up to ``e`` (before
+#: renormalisation), so two gaps' ratio can change by up to ``e**2`` (about 7.4).
+DEFAULT_ALPHA = 1.0
+
+
+def knots_from_action(
+    problem: Problem,
+    action: np.ndarray,
+    alpha: float = DEFAULT_ALPHA,
+    base_knots: np.ndarray | None = None,
+) -> np.ndarray:
+    """Interior knots from a residual action on the chord-length knots.
+
+    Each of the ``q + 1`` gaps of the base knots (``0 < t_1 < ... < t_q < 1``) is scaled by
+    ``exp(alpha * a_i)``, the gaps are renormalised to sum 1 and accumulated, and
+    ``problem.repair`` enforces the minimum spacing. Every action gives a valid, strictly
+    increasing vector; ``a = 0`` returns the base knots exactly.
+
+    Parameters
+    ----------
+    problem : Problem
+    action : array_like, shape (q + 1,) or (P, q + 1)
+        One entry per knot gap; clipped to [-1, 1].
+    alpha : float
+        Log-scale of the residual (> 0).
+    base_knots : ndarray, shape (q,), optional
+        Default ``problem.chord_knots()``; pass it to save recomputing it.
+
+    Returns
+    -------
+    ndarray, shape (q,) or (P, q)
+        Repaired interior knots, ready for ``problem.fit`` / ``problem.cost_of_knots``.
+
+    Raises
+    ------
+    ValueError
+        A wrong size, or a NaN / inf entry (the message names its flat index).
+    """
+    if not alpha > 0:
+        raise ValueError(f"alpha must be > 0, got {alpha!r}")
+    base = problem.chord_knots() if base_knots is None else np.asarray(base_knots, dtype=float)
+    q = problem.n_interior
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape[-1:] != (q + 1,) or a.ndim > 2:
+        raise ValueError(f"action must have shape ({q + 1},) or (P, {q + 1}), got {a.shape}")
+    a = check_action(a, a.shape)
+    if not a.any():
+        return np.broadcast_to(base, a.shape[:-1] + (q,)).copy()
+    gaps = np.diff(base, prepend=0.0, append=1.0) * np.exp(alpha * a)
+    gaps /= gaps.sum(axis=-1, keepdims=True)
+    return problem.repair(np.cumsum(gaps, axis=-1)[..., :-1])
+
+
+class UavSplinePlaceEnv(SplineEnvBase):
+    r"""
+    ## Description
+
+    One-shot knot placement for amortised, learned knot policies (Nikolaiev & Novotarskyi,
+    IJISA 2025). The observation describes a scenario's raw path and its chord-length
+    B-spline fit; one action places all interior knots as a residual on the chord-length knots
+    (:func:`knots_from_action`), the control points follow from the pinned least-squares fit
+    (``problem.fit``) and the reward is from the shared cost ``J`` (``problem.cost``). The
+    episode ends after that one step. The zero action reproduces the chord-length baseline, so
+    learning starts from it.
+
+    ## Action Space
+
+    ``Box(-1, 1, (q + 1,), float32)``, one entry per knot *gap* (``q = n_control - 4``
+    interior knots, so 11 by default). Gap ``i`` of the chord knots is scaled by
+    ``exp(alpha * a_i)``; the gaps are renormalised and accumulated, then ``problem.repair``
+    enforces the minimum spacing, so every action is valid. Out-of-range values are clipped,
+    NaN / inf raise ``ValueError`` naming the index.
+
+    ## Observation Space
+
+    ``Box(-1, 1, (D,), float32)``, independent of waypoint and obstacle counts; per-bin blocks
+    are bin-major over ``n_bins`` (16) equal bins of the spline parameter.
+    ``env.unwrapped.obs_layout`` maps each block to its slice.
+
+    | Block    | Size     | Component (all in [-1, 1])                                       |
+    |----------|----------|------------------------------------------------------------------|
+    | `knots`  | q        | chord-length interior knots, ``2 u - 1``                         |
+    | `path`   | 3 n_bins | raw path per bin: ``turn`` (max turning angle / pi), ``density`` |
+    |          |          | (tanh(waypoints / mean - 1)), ``clearance`` (tanh((d - buffer) / |
+    |          |          | 50 m))                                                           |
+    | `spline` | 3 n_bins | chord fit per bin: ``curvature`` (tanh(sqrt(kappa /              |
+    |          |          | kappa_limit))), ``clearance`` (tanh((min(d, b + m) - b) / m)),   |
+    |          |          | ``deviation`` (tanh(max waypoint error / 3 data_scale_m))        |
+    | `global` | 7        | tanh(log1p(J0) / 8), then tanh(log1p(term) / 2) of the chord fit |
+    |          |          | for data, curvature, dynamics, length, knots, obstacle           |
+
+    With the defaults ``D = 10 + 48 + 48 + 7 = 113``. The observation returned with the final
+    step is the same as the reset one (the scenario does not change).
+
+    ## Rewards
+
+    ``J0`` is the chord fit's ``J``. `"cost"` (default): ``log(J0 / J)`` clipped to [-10, 10]
+    (0 for the zero action, positive when better; a log so that scenarios whose chord fit
+    collides — ``J0`` up to 1000x a good ``J`` — still rank good placements apart).
+    `"linear"`: ``-min(J / J0, 10)``.
+
+    ## Starting State
+
+    A scenario drawn uniformly from the bank with the env's ``np_random`` (as in
+    ``UavSpline-v0``), or ``reset(options={"scenario": s})`` / ``options={"index": i}``.
+
+    ## Episode End
+
+    Terminates after the single step (``terminated=True``).
+
+    ## Info
+
+    ``J``, ``J0``, ``terms``, ``scenario``, ``knots`` (the placed interior knots). With
+    ``info_metrics="final"`` (or ``"always"``) also the exact dense ``metrics`` and
+    ``collision_free`` of the placed spline (:func:`~uav_spline_env.evaluation.evaluate`,
+    several ms). Every step of this env is final, so the default is ``"never"``: training
+    throughput would otherwise be bounded by the dense evaluation.
+
+    ## Arguments
+
+    ```python
+    >>> import gymnasium as gym
+    >>> env = gym.make("uav_spline_env:UavSplinePlace-v0", bank_size=4, alpha=1.0)
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape
+    (113,)
+
+    ```
+
+    ``render_mode``, ``split``, ``bank_size``, ``scenarios``, ``n_control``, ``cost``,
+    ``n_bins`` as in ``UavSpline-v0``; ``info_metrics`` as there but default ``"never"``;
+    ``reward_mode`` ``"cost"`` or ``"linear"``; ``alpha`` the residual log-scale
+    (default 1.0).
+
+    ## Version History
+
+    * v0: Initial version.
+    """
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        *,
+        reward_mode: str = "cost",
+        split: str = "train",
+        bank_size: int = 32,
+        scenarios: str | ScenarioLike | Sequence[ScenarioLike] | None = None,
+        n_control: int = 14,
+        cost: str | CostConfig = "default",
+        n_bins: int = N_BINS,
+        alpha: float = DEFAULT_ALPHA,
+        info_metrics: str = "never",
+    ) -> None:
+        super().__init__(
+            render_mode,
+            split,
+            bank_size,
+            scenarios,
+            n_control,
+            cost,
+            n_bins,
+            reward_mode,
+            info_metrics,
+            reward_modes=("cost", "linear"),
+        )
+        if not (math.isfinite(alpha) and alpha > 0):
+            raise ValueError(f"alpha must be a finite number > 0, got {alpha!r}")
+        self.alpha = float(alpha)
+        q, B = self.n_interior, self.n_bins
+        self.action_space = spaces.Box(-1.0, 1.0, (q + 1,), dtype=np.float32)
+        sizes = {
+            "knots": q,
+            "path": len(PATH_FEATURES) * B,
+            "spline": len(SPLINE_FEATURES) * B,
+            "global": 1 + len(TERMS),
+        }
+        self.obs_layout: dict[str, slice] = {}
+        start = 0
+        for name, size in sizes.items():
+            self.obs_layout[name] = slice(start, start + size)
+            start += size
+        self.observation_space = spaces.Box(-1.0, 1.0, (start,), dtype=np.float32)
+        self._obs: np.ndarray | None = None
+        self._knots: np.ndarray | None = None
+        self._points: np.ndarray | None = None
+        self._done = False
+        self._last_j = 0.0
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        self.entry = e = self._select(options)
+        self._knots = e.chord_knots
+        self._points = e.chord_control_points
+        self._done = False
+        self._last_j = e.j0
+        lay = self.obs_layout
+        obs = np.empty(self.observation_space.shape, dtype=np.float32)
+        obs[lay["knots"]] = 2.0 * e.chord_knots - 1.0
+        obs[lay["path"]] = e.path_features.ravel()
+        obs[lay["spline"]] = e.chord_features.ravel()
+        glob = self._global_features(e.j0, e.terms0, ())
+        obs[lay["global"]] = [glob[0]] + glob[2:]  # log J/J0 is always 0 here: left out
+        self._obs = np.clip(obs, -1.0, 1.0, out=obs)
+        info = self._info(dict(e.terms0), e.j0, False)
+        if self.render_mode == "human":
+            self.render()
+        return self._obs.copy(), info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        e = self.entry
+        if e is None or self._done:
+            raise ResetNeeded("call reset() before step(); episodes are one step long")
+        p = e.problem
+        t = knots_from_action(p, action, self.alpha, base_knots=e.chord_knots)
+        full = p.full_knots(t)
+        c = p.fit(t)
+        res = p.cost(full, c)
+        j = float(res.total[0])
+        if not (math.isfinite(j) and j > 0.0):
+            raise RuntimeError(f"{e.name}: cost J={j!r} for knots {t}")
+        self._knots, self._points, self._last_j, self._done = t, c, j, True
+        if self.reward_mode == "cost":
+            reward = log_cost_ratio(j, e.j0)
+        else:
+            reward = -min(j / e.j0, REWARD_CLIP)
+        terms = {name: float(res.terms[name][0]) for name in TERMS}
+        info = self._info(terms, j, True)
+        info["knots"] = t
+        if self.render_mode == "human":
+            self.render()
+        return self._obs.copy(), float(reward), True, False, info
+
+    def current_spline(self) -> Spline:
+        """The chord fit after reset, the placed spline after the step."""
+        if self.entry is None:
+            raise ResetNeeded("call reset() before current_spline()")
+        p = self.entry.problem
+        return Spline(p.full_knots(self._knots), self._points, p.degree)
+
+    @property
+    def J(self) -> float:
+        """Cost of the current spline."""
+        return self._last_j
+
+    def _render_title(self) -> str:
+        return f"{self.entry.name}  J={self._last_j:.4g}  (J0={self.entry.j0:.4g})"

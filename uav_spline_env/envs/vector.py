@@ -1,0 +1,361 @@
+"""A native vector ``UavSpline-v0``: N episodes on one shared scenario, stepped in one batch.
+
+Each env of a Gymnasium ``SyncVectorEnv`` has its own scenario and makes its own
+``problem.fit`` / ``problem.cost`` calls. Here all ``num_envs`` episodes share one scenario (so
+one :class:`~uav_spline_env.problem.Problem`) and every step is one batched ``repair`` /
+``fit`` / ``cost`` call over all of them, which amortises the per-call overhead of the core.
+Episodes never terminate and all truncate on the same step, so they stay in lockstep; at that
+step a new scenario is drawn from the bank for all of them (``SAME_STEP`` autoreset: the
+returned observation is the new episode's, the old one is in ``info["final_obs"]``).
+
+:func:`to_sb3` adapts it to stable-baselines3's ``VecEnv`` interface.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium.error import ResetNeeded
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from uav_spline_env.bspline import Spline
+from uav_spline_env.config import CostConfig
+from uav_spline_env.cost import TERMS
+from uav_spline_env.envs.scenario_source import N_BINS, PreparedScenario, ScenarioLike
+from uav_spline_env.envs.uav_spline import (
+    DEFAULT_MAX_EPISODE_STEPS,
+    INFO_METRICS,
+    REWARD_CLIP,
+    UavSplineEnv,
+)
+
+__all__ = ["UavSplineVectorEnv", "to_sb3"]
+
+
+class UavSplineVectorEnv(VectorEnv):
+    """``num_envs`` ``UavSpline-v0`` episodes on one shared scenario, batched.
+
+    Spaces, actions, observations and rewards are exactly those of
+    :class:`~uav_spline_env.envs.uav_spline.UavSplineEnv` with the same arguments (each row
+    of a batch is what that env would return), except that the scenario is shared: drawn from
+    the bank on ``reset`` and at every (synchronised) episode end, or given by
+    ``reset(options={"scenario": s})`` / ``{"index": i}`` for the next episode.
+
+    Parameters
+    ----------
+    num_envs : int
+    max_episode_steps : int, optional
+        Episode length (the single env's ``horizon``); ``gymnasium.make_vec`` passes the
+        registration's 50.
+    info_metrics : {"never", "final", "always"}
+        Default ``"never"``: the exact dense metrics cost ~20 ms per env.
+    **kwargs
+        As :class:`~uav_spline_env.envs.uav_spline.UavSplineEnv`.
+
+    Notes
+    -----
+    ``infos`` holds ``J``, ``J0`` and ``terms`` (dict) as ``(num_envs,)`` arrays with the usual
+    ``_key`` masks; on the final step also ``final_obs`` (``(num_envs, D)``) and ``final_info``.
+    """
+
+    metadata = {
+        "render_modes": ["rgb_array"],
+        "render_fps": 4,
+        "autoreset_mode": AutoresetMode.SAME_STEP,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 8,
+        *,
+        render_mode: str | None = None,
+        action_mode: str = "knots",
+        reward_mode: str = "cost",
+        split: str = "train",
+        bank_size: int = 32,
+        scenarios: str | ScenarioLike | Sequence[ScenarioLike] | None = None,
+        n_control: int = 14,
+        cost: str | CostConfig = "default",
+        n_bins: int = N_BINS,
+        knot_step_fraction: float = 0.5,
+        max_offset_step_m: float = 10.0,
+        max_offset_m: float = 200.0,
+        max_episode_steps: int | None = None,
+        info_metrics: str = "never",
+    ) -> None:
+        if int(num_envs) < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if info_metrics not in INFO_METRICS:
+            raise ValueError(f"info_metrics must be one of {INFO_METRICS}, got {info_metrics!r}")
+        # The single env validates the arguments and defines spaces and layout.
+        self.template = UavSplineEnv(
+            action_mode=action_mode,
+            reward_mode=reward_mode,
+            split=split,
+            bank_size=bank_size,
+            scenarios=scenarios,
+            n_control=n_control,
+            cost=cost,
+            n_bins=n_bins,
+            knot_step_fraction=knot_step_fraction,
+            max_offset_step_m=max_offset_step_m,
+            max_offset_m=max_offset_m,
+            horizon=int(max_episode_steps or DEFAULT_MAX_EPISODE_STEPS),
+            info_metrics="never",
+        )
+        tp = self.template
+        self.num_envs = N = int(num_envs)
+        self.render_mode = render_mode
+        self.info_metrics = info_metrics
+        self.horizon = tp.horizon
+        self.single_observation_space = tp.observation_space
+        self.single_action_space = tp.action_space
+        self.observation_space = batch_space(tp.observation_space, N)
+        self.action_space = batch_space(tp.action_space, N)
+        self.obs_layout = tp.obs_layout
+        self.source = tp.source
+        self.entry: PreparedScenario | None = None
+        q = tp.n_interior
+        self._knots = np.zeros((N, q))
+        self._full = np.zeros((N, q + 8))
+        self._points = np.zeros((N, tp.n_control, 3))
+        self._offsets = np.zeros((N, tp.n_control - 2, 3))
+        self._last_c = np.zeros(N)
+        self._last_j = np.zeros(N)
+        self._t = 0
+        self._masks = np.ones(N, dtype=bool)
+
+    # --- episodes --------------------------------------------------------------------------
+
+    def _start(self, entry: PreparedScenario) -> np.ndarray:
+        self.entry = entry
+        N = self.num_envs
+        self._knots[:] = entry.chord_knots
+        self._full[:] = entry.chord_full_knots
+        self._points[:] = entry.chord_control_points
+        self._offsets[:] = 0.0
+        self._last_c = np.zeros(N)  # fresh arrays: the last step's reward may alias them
+        self._last_j = np.full(N, entry.j0)
+        self._t = 0
+        feats = np.broadcast_to(entry.chord_features, (N,) + entry.chord_features.shape)
+        terms = {t: np.full(N, entry.terms0[t]) for t in TERMS}
+        return self._observation(feats, self._last_j, terms)
+
+    def reset(
+        self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        if seed is not None and not isinstance(seed, int | np.integer):
+            seed = int(seed[0])  # one shared scenario: the first seed decides
+        if seed is not None:
+            self._np_random, self._np_random_seed = seeding.np_random(int(seed))
+        tp = self.template
+        tp._np_random = self.np_random  # the template draws with the vector env's generator
+        obs = self._start(tp._select(options))
+        return obs, self._infos(
+            self._last_j, {t: np.full(self.num_envs, self.entry.terms0[t]) for t in TERMS}, False
+        )
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        e = self.entry
+        if e is None:
+            raise ResetNeeded("call reset() before step()")
+        tp = self.template
+        N = self.num_envs
+        a = np.asarray(actions, dtype=np.float64).reshape((N,) + tp.action_space.shape)
+        if not np.isfinite(a).all():
+            i, j = (int(v[0]) for v in np.nonzero(~np.isfinite(a)))
+            raise ValueError(f"actions[{i}][{j}] is {a[i, j]!r}: actions must be finite")
+        a = np.clip(a, -1.0, 1.0)
+        p = e.problem
+        q = tp.n_interior
+        if tp._moves_knots:
+            ak = a[:, :q]
+            gap = np.diff(self._knots, axis=1, prepend=0.0, append=1.0)
+            move = ak * tp.knot_step_fraction * np.where(ak > 0.0, gap[:, 1:], gap[:, :-1])
+            self._knots = p.repair(self._knots + move)
+            self._full = p.full_knots(self._knots)
+            c = p.fit(self._knots)
+        else:
+            c = np.repeat(e.chord_control_points[None], N, axis=0)
+        if tp._moves_points:
+            off = self._offsets
+            off += a[:, q if tp._moves_knots else 0 :].reshape(off.shape) * tp.max_offset_step_m
+            np.clip(off, -tp.max_offset_m, tp.max_offset_m, out=off)
+            c[:, 1:-1] += off
+        self._points = c
+        res = p.cost(self._full, c, samples=True)
+        j = np.asarray(res.total, dtype=float)
+        if not (np.isfinite(j).all() and (j > 0).all()):
+            raise RuntimeError(f"{e.name}: invalid cost J={j!r} at step {self._t}")
+        self._t += 1
+        c_now = np.clip(np.log(e.j0 / j), -REWARD_CLIP, REWARD_CLIP)
+        if tp.reward_mode == "cost":
+            reward = c_now
+        elif tp.reward_mode == "improvement":
+            reward = c_now - self._last_c
+        else:
+            reward = -np.minimum(j / e.j0, REWARD_CLIP)
+        self._last_c, self._last_j = c_now, j
+        obs = self._observation(e.featurizer(res), j, res.terms)
+        done = self._t >= self.horizon
+        infos = self._infos(j, res.terms, done)
+        terminated = np.zeros(N, dtype=bool)
+        truncated = np.full(N, done)
+        if done:
+            final = dict(infos)
+            infos["final_obs"], infos["_final_obs"] = obs, self._masks.copy()
+            infos["final_info"], infos["_final_info"] = final, self._masks.copy()
+            tp._np_random = self.np_random
+            obs = self._start(tp.source.sample(self.np_random))
+        return obs, np.asarray(reward, dtype=np.float64), terminated, truncated, infos
+
+    # --- helpers ---------------------------------------------------------------------------
+
+    def _observation(self, feats: np.ndarray, j: np.ndarray, terms: dict) -> np.ndarray:
+        e = self.entry
+        tp = self.template
+        lay = self.obs_layout
+        N = self.num_envs
+        obs = np.empty((N,) + tp.observation_space.shape, dtype=np.float32)
+        obs[:, lay["knots"]] = 2.0 * self._knots - 1.0
+        obs[:, lay["path"]] = e.path_features.ravel()
+        obs[:, lay["spline"]] = feats.reshape(N, -1)
+        g = obs[:, lay["global"]]
+        g[:, 0] = math.tanh(math.log1p(e.j0) / 8.0)
+        g[:, 1] = np.tanh(np.log(j / e.j0) / 5.0)
+        for k, t in enumerate(TERMS):
+            g[:, 2 + k] = np.tanh(0.5 * np.log1p(terms[t]))
+        g[:, -1] = self._t / self.horizon
+        if "offsets" in lay:
+            obs[:, lay["offsets"]] = self._offsets.reshape(N, -1) / tp.max_offset_m
+        return np.clip(obs, -1.0, 1.0, out=obs)
+
+    def _infos(self, j: np.ndarray, terms: dict, final: bool) -> dict[str, Any]:
+        m = self._masks
+        infos: dict[str, Any] = {
+            "J": np.array(j, dtype=float),
+            "_J": m.copy(),
+            "J0": np.full(self.num_envs, self.entry.j0),
+            "_J0": m.copy(),
+            "terms": {t: np.array(terms[t], dtype=float) for t in TERMS},
+            "_terms": m.copy(),
+        }
+        if self.info_metrics == "always" or (final and self.info_metrics == "final"):
+            from uav_spline_env.evaluation import evaluate
+
+            evs = [evaluate(self.entry.problem, s) for s in self.current_splines()]
+            infos["collision_free"] = np.array([ev.collision_free for ev in evs])
+            infos["_collision_free"] = m.copy()
+            infos["metrics"] = np.array([ev.metrics.as_dict() for ev in evs], dtype=object)
+            infos["_metrics"] = m.copy()
+        return infos
+
+    def current_splines(self) -> list[Spline]:
+        """The current spline of every env."""
+        if self.entry is None:
+            raise ResetNeeded("call reset() first")
+        d = self.entry.problem.degree
+        return [Spline(k, c, d) for k, c in zip(self._full, self._points, strict=True)]
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """``"rgb_array"``: one uint8 (H, W, 3) frame per env."""
+        if self.render_mode is None:
+            return None
+        from uav_spline_env.bspline import evaluate_batch
+        from uav_spline_env.plotting import figure_to_rgb, plot_scenario
+
+        p = self.entry.problem
+        u = np.linspace(0.0, 1.0, 400)
+        frames = []
+        for i, s in enumerate(self.current_splines()):
+            pts = evaluate_batch(s.knots, s.control_points, u, s.degree, 0)[0]
+            fig = plot_scenario(
+                p.scenario,
+                paths={"spline": pts},
+                raw=p.waypoints,
+                title=f"{self.entry.name} env {i} step {self._t}",
+            )
+            frames.append(figure_to_rgb(fig))
+        return tuple(frames)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self.template.close()
+
+
+def to_sb3(venv: UavSplineVectorEnv):
+    """A stable-baselines3 ``VecEnv`` over a :class:`UavSplineVectorEnv`.
+
+    Dones are ``terminated | truncated``; ``infos[i]`` holds ``J``, ``J0``, ``terms`` and, on
+    the final step, ``terminal_observation`` and ``TimeLimit.truncated`` (SB3's conventions).
+    SB3 is imported only here.
+    """
+    return _sb3_adapter_class()(venv)
+
+
+_ADAPTER: type | None = None
+
+
+def _sb3_adapter_class() -> type:
+    global _ADAPTER
+    if _ADAPTER is not None:
+        return _ADAPTER
+    from stable_baselines3.common.vec_env import VecEnv
+
+    class _Adapter(VecEnv):
+        def __init__(self, venv: UavSplineVectorEnv) -> None:
+            self.venv = venv
+            super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
+            self._actions: np.ndarray | None = None
+
+        def reset(self) -> np.ndarray:
+            seed = self._seeds[0]
+            obs, _ = self.venv.reset(seed=seed)
+            self._seeds = [None] * self.num_envs
+            return obs
+
+        def step_async(self, actions: np.ndarray) -> None:
+            self._actions = actions
+
+        def step_wait(self):
+            obs, rew, term, trunc, infos = self.venv.step(self._actions)
+            dones = term | trunc
+            out = []
+            for i in range(self.num_envs):
+                d = {
+                    "J": float(infos["J"][i]),
+                    "J0": float(infos["J0"][i]),
+                    "terms": {t: float(v[i]) for t, v in infos["terms"].items()},
+                }
+                if dones[i]:
+                    d["terminal_observation"] = infos["final_obs"][i]
+                    d["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+                out.append(d)
+            return obs, rew.astype(np.float32), dones, out
+
+        def close(self) -> None:
+            self.venv.close()
+
+        def get_attr(self, attr_name: str, indices=None) -> list:
+            return [getattr(self.venv, attr_name)] * len(self._get_indices(indices))
+
+        def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+            setattr(self.venv, attr_name, value)
+
+        def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list:
+            result = getattr(self.venv, method_name)(*args, **kwargs)
+            return [result] * len(self._get_indices(indices))
+
+        def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+            return [False] * len(self._get_indices(indices))
+
+    _ADAPTER = _Adapter
+    return _ADAPTER
