@@ -8,9 +8,9 @@ UavSplinePlace-v0:
   policy: 'MlpPolicy'
   env_kwargs: {bank_size: 512}
   normalize: "dict(norm_obs=True, norm_reward=False)"
-  n_steps: 256
-  batch_size: 128
-  n_epochs: 10
+  n_steps: 1024
+  batch_size: 256
+  n_epochs: 5
   gamma: 0.99
   gae_lambda: 0.95
   learning_rate: !!float 3e-4

@@ -153,6 +153,9 @@ def _make_envs(cfg: TrainConfig, hp: dict[str, Any], split: str, n_envs: int, se
     import uav_spline_env  # noqa: F401 - registers the ids
 
     kwargs = {**hp.get("env_kwargs", {}), "split": split}
+    if split == "test":
+        # A fixed evaluation bank: the same scenarios at every evaluation, planned once.
+        kwargs["bank_size"] = cfg.eval_episodes
     vec_cls = SubprocVecEnv if n_envs > 1 else DummyVecEnv
     return make_vec_env(
         f"uav_spline_env:{cfg.env_id}",
@@ -173,8 +176,12 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
+    import torch
+
     algo_cls = _algo_class(cfg.algo)
     hp = load_hyperparams(cfg.algo, cfg.env_id, cfg.hyperparams)
+    # Small MLPs: one thread is fastest and leaves the other cores to the env workers.
+    torch.set_num_threads(1)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     norm = hp.get("normalize", False)

@@ -335,24 +335,25 @@ class ClearanceBand:
         fx = np.minimum(np.maximum((x - self.origin[0]) * (1.0 / self.cell), 0.0), nx - 1)
         fy = np.minimum(np.maximum((y - self.origin[1]) * (1.0 / self.cell), 0.0), ny - 1)
         cell = fx.astype(np.intp) * ny + fy.astype(np.intp)
+        # Only the (point, candidate) pairs that exist are computed: most cells are empty.
         best = np.full(x.shape, np.inf)
-        # Only (point, candidate) pairs that exist are computed: most cells are empty.
         pt, j, has, seg = _pairs(cell, self.start, self.index)
         if len(pt):
             cx, cy, hx, hy, r, cz, hz = np.take(self.params, j, axis=1)
-            qx = np.abs(x[pt] - cx) - hx
-            qy = np.abs(y[pt] - cy) - hy
-            d2 = (
-                np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
-                + np.minimum(np.maximum(qx, qy), 0.0)
-                - r
-            )
-            qz = np.abs(z[pt] - cz) - hz
-            d = np.hypot(np.maximum(d2, 0.0), np.maximum(qz, 0.0)) + np.minimum(
-                np.maximum(d2, qz), 0.0
-            )
+            d = _extruded_distance(x[pt], y[pt], z[pt], cx, cy, hx, hy, r, cz, hz)
             best[has] = np.minimum.reduceat(d, seg)
         return best.reshape(shape)
+
+
+def _extruded_distance(x, y, z, cx, cy, hx, hy, r, cz, hz) -> np.ndarray:
+    """Exact signed distance to vertical extrusions of rounded rectangles (broadcasting)."""
+    qx = np.abs(x - cx) - hx
+    qy = np.abs(y - cy) - hy
+    d2 = (
+        np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(np.maximum(qx, qy), 0.0) - r
+    )
+    qz = np.abs(z - cz) - hz
+    return np.hypot(np.maximum(d2, 0.0), np.maximum(qz, 0.0)) + np.minimum(np.maximum(d2, qz), 0.0)
 
 
 def _compressed(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -50,6 +50,7 @@ __all__ = [
     "clear_cache",
     "cost_config_from",
     "prepare",
+    "prepare_problem",
 ]
 
 logger = logging.getLogger(__name__)
@@ -267,7 +268,15 @@ class PreparedScenario:
 def _build(
     scenario: Scenario, spline: SplineConfig, cost: CostConfig, n_bins: int
 ) -> PreparedScenario:
-    problem = Problem.from_scenario(scenario, spline=spline, cost_config=cost)
+    return prepare_problem(Problem.from_scenario(scenario, spline=spline, cost_config=cost), n_bins)
+
+
+def prepare_problem(problem: Problem, n_bins: int = N_BINS) -> PreparedScenario:
+    """The :class:`PreparedScenario` of an existing problem (not cached).
+
+    What a solver that uses an env's observation needs (e.g. a learned knot policy).
+    """
+    scenario = problem.scenario
     knots = problem.chord_knots()
     full = problem.full_knots(knots)
     c = problem.fit(knots)

@@ -56,6 +56,16 @@ def log_cost_ratio(j: float, j0: float) -> float:
     return min(max(math.log(j0 / j), -REWARD_CLIP), REWARD_CLIP)
 
 
+def global_features(
+    j0: float, j: float, terms: dict[str, float], extra: Sequence[float] = ()
+) -> list[float]:
+    """``[log J0, log J/J0, terms..., *extra]`` squashed into [-1, 1] (see the class docs)."""
+    out = [math.tanh(math.log1p(j0) / 8.0), math.tanh(math.log(j / j0) / 5.0)]
+    out += [math.tanh(0.5 * math.log1p(terms[t])) for t in TERMS]
+    out += list(extra)
+    return out
+
+
 def check_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     """The action as float64 of ``shape``, clipped to [-1, 1]; NaN / inf raise ``ValueError``."""
     a = np.asarray(action, dtype=np.float64)
@@ -151,11 +161,7 @@ class SplineEnvBase(gym.Env[np.ndarray, np.ndarray]):
 
     def _global_features(self, j: float, terms: dict[str, float], extra: Sequence[float]) -> list:
         """``[log J0, log J/J0, terms..., *extra]`` squashed into [-1, 1] (see class docs)."""
-        j0 = self.entry.j0
-        out = [math.tanh(math.log1p(j0) / 8.0), math.tanh(math.log(j / j0) / 5.0)]
-        out += [math.tanh(0.5 * math.log1p(terms[t])) for t in TERMS]
-        out += list(extra)
-        return out
+        return global_features(self.entry.j0, j, terms, extra)
 
     # --- info ------------------------------------------------------------------------------
 

@@ -17,17 +17,25 @@ from uav_spline_env.envs.scenario_source import (
     N_BINS,
     PATH_FEATURES,
     SPLINE_FEATURES,
+    PreparedScenario,
     ScenarioLike,
 )
 from uav_spline_env.envs.uav_spline import (
     REWARD_CLIP,
     SplineEnvBase,
     check_action,
+    global_features,
     log_cost_ratio,
 )
 from uav_spline_env.problem import Problem
 
-__all__ = ["DEFAULT_ALPHA", "UavSplinePlaceEnv", "knots_from_action"]
+__all__ = [
+    "DEFAULT_ALPHA",
+    "UavSplinePlaceEnv",
+    "knots_from_action",
+    "observation",
+    "observation_layout",
+]
 
 #: Default log-scale of the gap residuals: a gap can shrink or grow by up to ``e`` (before
 #: renormalisation), so two gaps' ratio can change by up to ``e**2`` (about 7.4).
@@ -80,6 +88,35 @@ def knots_from_action(
     gaps = np.diff(base, prepend=0.0, append=1.0) * np.exp(alpha * a)
     gaps /= gaps.sum(axis=-1, keepdims=True)
     return problem.repair(np.cumsum(gaps, axis=-1)[..., :-1])
+
+
+def observation_layout(n_interior: int, n_bins: int) -> dict[str, slice]:
+    """Slices of the observation blocks (see the table in :class:`UavSplinePlaceEnv`)."""
+    sizes = {
+        "knots": n_interior,
+        "path": len(PATH_FEATURES) * n_bins,
+        "spline": len(SPLINE_FEATURES) * n_bins,
+        "global": 1 + len(TERMS),
+    }
+    layout, start = {}, 0
+    for name, size in sizes.items():
+        layout[name] = slice(start, start + size)
+        start += size
+    return layout
+
+
+def observation(entry: PreparedScenario, layout: dict[str, slice]) -> np.ndarray:
+    """The observation of a prepared scenario, float32 in [-1, 1].
+
+    Also what a learned knot policy sees outside the env (``agents.learned``).
+    """
+    obs = np.empty(max(s.stop for s in layout.values()), dtype=np.float32)
+    obs[layout["knots"]] = 2.0 * entry.chord_knots - 1.0
+    obs[layout["path"]] = entry.path_features.ravel()
+    obs[layout["spline"]] = entry.chord_features.ravel()
+    glob = global_features(entry.j0, entry.j0, entry.terms0)
+    obs[layout["global"]] = [glob[0]] + glob[2:]  # log J/J0 is always 0 here: left out
+    return np.clip(obs, -1.0, 1.0, out=obs)
 
 
 class UavSplinePlaceEnv(SplineEnvBase):
@@ -199,18 +236,9 @@ class UavSplinePlaceEnv(SplineEnvBase):
         self.alpha = float(alpha)
         q, B = self.n_interior, self.n_bins
         self.action_space = spaces.Box(-1.0, 1.0, (q + 1,), dtype=np.float32)
-        sizes = {
-            "knots": q,
-            "path": len(PATH_FEATURES) * B,
-            "spline": len(SPLINE_FEATURES) * B,
-            "global": 1 + len(TERMS),
-        }
-        self.obs_layout: dict[str, slice] = {}
-        start = 0
-        for name, size in sizes.items():
-            self.obs_layout[name] = slice(start, start + size)
-            start += size
-        self.observation_space = spaces.Box(-1.0, 1.0, (start,), dtype=np.float32)
+        self.obs_layout: dict[str, slice] = observation_layout(q, B)
+        size = max(s.stop for s in self.obs_layout.values())
+        self.observation_space = spaces.Box(-1.0, 1.0, (size,), dtype=np.float32)
         self._obs: np.ndarray | None = None
         self._knots: np.ndarray | None = None
         self._points: np.ndarray | None = None
@@ -226,14 +254,7 @@ class UavSplinePlaceEnv(SplineEnvBase):
         self._points = e.chord_control_points
         self._done = False
         self._last_j = e.j0
-        lay = self.obs_layout
-        obs = np.empty(self.observation_space.shape, dtype=np.float32)
-        obs[lay["knots"]] = 2.0 * e.chord_knots - 1.0
-        obs[lay["path"]] = e.path_features.ravel()
-        obs[lay["spline"]] = e.chord_features.ravel()
-        glob = self._global_features(e.j0, e.terms0, ())
-        obs[lay["global"]] = [glob[0]] + glob[2:]  # log J/J0 is always 0 here: left out
-        self._obs = np.clip(obs, -1.0, 1.0, out=obs)
+        self._obs = observation(e, self.obs_layout)
         info = self._info(dict(e.terms0), e.j0, False)
         if self.render_mode == "human":
             self.render()

@@ -1,0 +1,224 @@
+"""Learned knot policies: a PPO policy trained on ``UavSplinePlace-v0`` as a solver.
+
+* ``ppo`` — the policy places every interior knot in one inference (the env's observation of
+  the problem, the saved ``VecNormalize`` statistics, deterministic action, the env's action
+  map :func:`~uav_spline_env.envs.uav_spline_place.knots_from_action`); control points by the
+  pinned least-squares fit.
+* ``ppo+refine`` — then the curvature-aware refinement (:func:`agents.refine.refine`). As in
+  ``ga+refine``, the chord-length knots are refined too and the better result kept (safe
+  first), and if neither is safe the problem escalates to more control points with chord
+  knots (the policy is trained for a fixed count).
+* ``ppo+ga`` — "PPO-guided knot search": the policy's knots seed a short GA (10 % of the
+  default budget: population 64, 10 generations).
+
+Compute time counts building the observation, inference, fitting and any search; not loading
+the model (done once, when the solver is built).
+
+The shipped policy lives in ``agents/policies/ppo_place/`` (``model.zip``,
+``vecnormalize.pkl``, ``config.json``), trained by ``uav-spline train`` (see the README).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import pickle
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.ga import GAConfig, initial_population, run_ga
+from agents.refine import RefineConfig, RefineResult, escalation, refine
+from agents.registry import SolverUnavailable
+from agents.solver import make_solution
+from uav_spline_env.envs.scenario_source import prepare_problem
+from uav_spline_env.envs.uav_spline_place import (
+    DEFAULT_ALPHA,
+    knots_from_action,
+    observation,
+    observation_layout,
+)
+from uav_spline_env.problem import Problem
+from uav_spline_env.solution import Solution
+
+__all__ = [
+    "DEFAULT_POLICY_DIR",
+    "KnotPolicy",
+    "PPOGASolver",
+    "PPORefineSolver",
+    "PPOSolver",
+    "load_policy",
+]
+
+#: The policy shipped with the project.
+DEFAULT_POLICY_DIR = Path(__file__).resolve().parent / "policies" / "ppo_place"
+
+#: The short GA of ``ppo+ga``: 10 % of the default 64 x 100 budget.
+GUIDED_GA = GAConfig(population=64, generations=10, stall_generations=10)
+
+
+@dataclass(frozen=True, eq=False)
+class KnotPolicy:
+    """A trained ``UavSplinePlace-v0`` policy with its observation normalisation.
+
+    Attributes
+    ----------
+    model : stable_baselines3.PPO
+    obs_mean, obs_var : ndarray, shape (D,)
+        ``VecNormalize`` running statistics (mean 0, variance 1 when not normalised).
+    clip_obs, epsilon : float
+    n_control, n_bins : int
+        Env settings the policy was trained with.
+    alpha : float
+        Residual log-scale of the action map.
+    path : Path
+    """
+
+    model: Any
+    obs_mean: np.ndarray
+    obs_var: np.ndarray
+    clip_obs: float
+    epsilon: float
+    n_control: int
+    n_bins: int
+    alpha: float
+    path: Path
+
+    def knots(self, problem: Problem) -> np.ndarray:
+        """Interior knots the policy places for ``problem``, shape ``(q,)``."""
+        if problem.n_control != self.n_control:
+            raise ValueError(
+                f"policy {self.path} places knots for {self.n_control} control points, "
+                f"the problem has {problem.n_control}"
+            )
+        entry = prepare_problem(problem, self.n_bins)
+        obs = observation(entry, observation_layout(problem.n_interior, self.n_bins))
+        obs = np.clip((obs - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon),
+                      -self.clip_obs, self.clip_obs)
+        action, _ = self.model.predict(obs.astype(np.float32), deterministic=True)
+        return knots_from_action(problem, action, self.alpha, base_knots=entry.chord_knots)
+
+
+@functools.lru_cache(maxsize=8)
+def load_policy(model_dir: str | Path | None = None) -> KnotPolicy:
+    """Load a policy folder written by ``uav-spline train`` (cached per path).
+
+    Raises
+    ------
+    SolverUnavailable
+        When the folder has no ``model.zip``.
+    """
+    path = Path(model_dir) if model_dir is not None else DEFAULT_POLICY_DIR
+    zip_path = path / "model.zip" if path.is_dir() else path
+    folder = zip_path.parent
+    if not zip_path.exists():
+        raise SolverUnavailable(f"no trained policy at {zip_path}")
+    from stable_baselines3 import PPO
+
+    model = PPO.load(str(zip_path), device="cpu")
+    dim = int(np.prod(model.observation_space.shape))
+    mean, var, clip_obs, eps = np.zeros(dim), np.ones(dim), np.inf, 0.0
+    stats = folder / "vecnormalize.pkl"
+    if stats.exists():
+        with open(stats, "rb") as fh:
+            norm = pickle.load(fh)
+        if norm.norm_obs:
+            mean, var = norm.obs_rms.mean, norm.obs_rms.var
+            clip_obs, eps = float(norm.clip_obs), float(norm.epsilon)
+    env_kwargs: dict[str, Any] = {}
+    cfg_path = folder / "config.json"
+    if cfg_path.exists():
+        cfg = json.loads(cfg_path.read_text())
+        env_kwargs = dict(cfg.get("hyperparams", {}).get("env_kwargs", {}) or {})
+    n_control = int(env_kwargs.get("n_control", 14))
+    n_bins = int(env_kwargs.get("n_bins", 16))
+    alpha = float(env_kwargs.get("alpha", DEFAULT_ALPHA))
+    return KnotPolicy(model, np.asarray(mean, float), np.asarray(var, float), clip_obs, eps,
+                      n_control, n_bins, alpha, folder)
+
+
+def _better(a: RefineResult, b: RefineResult) -> bool:
+    return (a.safe, -a.cost) > (b.safe, -b.cost)
+
+
+@dataclass(frozen=True)
+class PPOSolver:
+    """The policy's knots, control points by the pinned least-squares fit."""
+
+    name: str = "ppo"
+    model_dir: str | None = None
+    policy: KnotPolicy = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "policy", load_policy(self.model_dir))
+
+    def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
+        t0 = time.perf_counter()
+        spline = problem.spline_from_knots(self.policy.knots(problem))
+        elapsed = time.perf_counter() - t0
+        return make_solution(problem, self.name, spline, elapsed, 1, seed)
+
+
+@dataclass(frozen=True)
+class PPORefineSolver:
+    """The policy's knots, then curvature-aware refinement (safe first, then lowest J)."""
+
+    name: str = "ppo+refine"
+    model_dir: str | None = None
+    config: RefineConfig = field(default_factory=RefineConfig)
+    include_chord: bool = True
+    growth: float = 1.5
+    max_growth: int = 2
+    policy: KnotPolicy = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "policy", load_policy(self.model_dir))
+
+    def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
+        t0 = time.perf_counter()
+        starts = [self.policy.knots(problem)]
+        if self.include_chord:
+            starts.append(problem.chord_knots())
+        results = [refine(problem, problem.spline_from_knots(k), self.config) for k in starts]
+        evaluations = len(starts) + sum(r.evaluations for r in results)
+        best = results[0]
+        for r in results[1:]:
+            best = r if _better(r, best) else best
+        if not best.safe:
+            # More control points than the policy knows: chord knots, as chord+refine would.
+            for prob in list(escalation(problem, self.growth, self.max_growth))[1:]:
+                r = refine(prob, prob.spline_from_knots(prob.chord_knots()), self.config)
+                evaluations += r.evaluations + 1
+                best = r if _better(r, best) else best
+                if r.safe:
+                    break
+        elapsed = time.perf_counter() - t0
+        return make_solution(problem, self.name, best.spline, elapsed, evaluations, seed,
+                             best.history)
+
+
+@dataclass(frozen=True)
+class PPOGASolver:
+    """PPO-guided knot search: the policy's knots seed a short GA."""
+
+    name: str = "ppo+ga"
+    model_dir: str | None = None
+    ga: GAConfig = GUIDED_GA
+    policy: KnotPolicy = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "policy", load_policy(self.model_dir))
+
+    def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
+        t0 = time.perf_counter()
+        rng = np.random.default_rng(seed)
+        base = self.policy.knots(problem)
+        init = initial_population(problem, self.ga.population, self.ga.init_scale, rng, base=base)
+        res = run_ga(problem, self.ga, rng, initial=init)
+        spline = problem.spline_from_knots(res.best)
+        elapsed = time.perf_counter() - t0
+        return make_solution(problem, self.name, spline, elapsed, res.evaluations + 1, seed,
+                             res.history)

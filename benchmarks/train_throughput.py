@@ -1,0 +1,55 @@
+"""Environment steps per second inside SB3 ``learn`` (PPO, the project's hyperparameters).
+
+Measures, in the same run, the training setup of ``uav-spline train`` (``SubprocVecEnv`` with
+``n_envs`` workers, ``VecNormalize``) against the plain baseline of one environment in a
+``DummyVecEnv``, both with the hyperparameters of ``hyperparams/ppo.yml``. Planning is warmed
+first so that only stepping and learning are timed.
+
+Run: ``python benchmarks/train_throughput.py [--env UavSplinePlace-v0] [--steps 8192]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from stable_baselines3 import PPO
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+
+import uav_spline_env  # noqa: F401 - registers the ids
+from training.train import _ZOO_KEYS, load_hyperparams
+
+
+def _rate(env_id: str, n_envs: int, steps: int, hp: dict, subproc: bool) -> float:
+    venv = make_vec_env(f"uav_spline_env:{env_id}", n_envs=n_envs, seed=0,
+                        env_kwargs=hp.get("env_kwargs", {}),
+                        vec_env_cls=SubprocVecEnv if subproc else DummyVecEnv)
+    norm = hp.get("normalize", {})
+    venv = VecNormalize(venv, **(norm if isinstance(norm, dict) else {}))
+    ctor = {k: v for k, v in hp.items() if k not in _ZOO_KEYS}
+    model = PPO(hp.get("policy", "MlpPolicy"), venv, seed=0, device="cpu", verbose=0, **ctor)
+    model.learn(total_timesteps=ctor["n_steps"] * n_envs)  # warm-up: bank planned, workers up
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=steps, reset_num_timesteps=False)
+    wall = time.perf_counter() - t0
+    venv.close()
+    return steps / wall
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--env", default="UavSplinePlace-v0")
+    ap.add_argument("--steps", type=int, default=8192)
+    args = ap.parse_args()
+    hp = load_hyperparams("ppo", args.env)
+    n = int(hp.get("n_envs", 2))
+    base = _rate(args.env, 1, args.steps, hp, subproc=False)
+    fast = _rate(args.env, n, args.steps, hp, subproc=True)
+    print(f"{args.env}: env steps/s inside PPO.learn ({args.steps} steps)")
+    print(f"  DummyVecEnv, 1 env          {base:8.0f} steps/s")
+    print(f"  SubprocVecEnv, {n} envs       {fast:8.0f} steps/s   x{fast / base:.2f}")
+
+
+if __name__ == "__main__":
+    main()

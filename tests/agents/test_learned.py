@@ -1,0 +1,71 @@
+"""The shipped PPO knot policy and the learned solvers."""
+
+import numpy as np
+import pytest
+
+from agents.learned import DEFAULT_POLICY_DIR, PPOSolver, load_policy
+from agents.registry import make_solver
+from uav_spline_env.problem import Problem
+from uav_spline_env.scenarios import bank
+
+
+@pytest.fixture(scope="module")
+def test_problems():
+    return [Problem.from_scenario(s) for s in bank("test", 16)]
+
+
+def test_shipped_policy_is_small_and_loads():
+    files = [p for p in DEFAULT_POLICY_DIR.iterdir() if p.is_file()]
+    assert {"model.zip", "vecnormalize.pkl", "config.json"} <= {p.name for p in files}
+    assert sum(p.stat().st_size for p in files) < 5 * 2**20
+    policy = load_policy()
+    assert policy.n_control == 14
+
+
+def test_shipped_policy_beats_chord_on_the_test_split(test_problems):
+    ppo, chord = make_solver("ppo"), make_solver("chord")
+    ratios = np.array([ppo.solve(p).evaluation.total / chord.solve(p).evaluation.total
+                       for p in test_problems])
+    assert np.median(ratios) < 1.0
+    assert np.exp(np.log(ratios).mean()) < 1.0  # geometric mean: better on the whole
+
+
+def test_policy_is_deterministic_and_knots_valid(test_problems):
+    solver = PPOSolver()
+    for p in test_problems[:4]:
+        a, b = solver.solve(p), solver.solve(p)
+        np.testing.assert_array_equal(a.spline.knots, b.spline.knots)
+        gaps = np.diff(np.r_[0.0, a.spline.interior_knots, 1.0])
+        assert np.all(gaps >= p.min_gap - 1e-12)
+
+
+@pytest.mark.parametrize("method", ["ppo", "ppo+refine", "ppo+ga"])
+def test_learned_solutions_are_valid(test_problems, method):
+    solver = make_solver(method)
+    p = test_problems[0]
+    sol = solver.solve(p, seed=0)
+    s = sol.spline
+    np.testing.assert_allclose(s(np.array([0.0, 1.0])), [p.scenario.start, p.scenario.goal],
+                               atol=1e-9)
+    assert sol.method == method and sol.compute_time_s > 0 and sol.evaluations >= 1
+    m = sol.evaluation.metrics
+    assert m.collision_free == (m.min_clearance_m >= p.scenario.buffer)
+    if method == "ppo+refine":
+        assert m.collision_free and m.inside_bounds
+        assert sol.evaluation.total <= make_solver("ppo").solve(p).evaluation.total + 1e-9
+
+
+def test_evaluate_command_is_deterministic(capsys):
+    from training.cli import main
+
+    args = ["evaluate", "--model", str(DEFAULT_POLICY_DIR), "--n", "3"]
+    assert main(args) == 0
+    first = capsys.readouterr().out
+    assert main(args) == 0
+    second = capsys.readouterr().out
+
+    def strip_time(text):
+        return [line.rsplit(None, 1)[0] for line in text.splitlines()[1:-1]]
+
+    assert strip_time(first) == strip_time(second)
+    assert "paper-like-9000" in first

@@ -1,0 +1,60 @@
+"""`uav-spline train`: a tiny end-to-end run, resume, and the rl-zoo3 hyperparameter file."""
+
+import json
+import pickle
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+import pytest
+import yaml
+
+import uav_spline_env  # noqa: F401 - registers the ids
+from training.cli import main
+from training.train import HYPERPARAMS_DIR, load_hyperparams
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_hyperparameter_files_parse_and_use_registered_ids(algo):
+    table = yaml.safe_load((HYPERPARAMS_DIR / f"{algo}.yml").read_text())
+    assert table, "empty file"
+    for env_id in table:
+        assert env_id in gymnasium.registry, env_id
+        hp = load_hyperparams(algo, env_id)
+        assert isinstance(hp.get("policy_kwargs", {}), dict)
+        assert hp["policy"] == "MlpPolicy"
+
+
+def test_tiny_train_then_resume_continues(tmp_path: Path):
+    from stable_baselines3 import PPO
+
+    out = tmp_path / "run"
+    common = ["train", "--algo", "ppo", "--env", "UavSplinePlace-v0", "--n-envs", "1",
+              "--out", str(out), "--no-progress", "--eval-freq", "256", "--eval-episodes", "2",
+              "--checkpoint-freq", "256"]
+    assert main([*common, "--timesteps", "512"]) == 0
+    first = PPO.load(out / "model.zip")
+    assert first.num_timesteps == 512
+    with open(out / "vecnormalize.pkl", "rb") as fh:
+        before = pickle.load(fh)
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["num_timesteps"] == 512 and cfg["resumed_at"] is None
+
+    assert main([*common, "--timesteps", "1024", "--resume"]) == 0
+    second = PPO.load(out / "model.zip")
+    assert second.num_timesteps == 1024
+    with open(out / "vecnormalize.pkl", "rb") as fh:
+        after = pickle.load(fh)
+    # The statistics were restored and kept accumulating, not restarted.
+    assert after.obs_rms.count > before.obs_rms.count > 1
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["resumed_at"] == 512 and cfg["num_timesteps"] == 1024
+    assert any((out / "checkpoints").glob("model_*_steps.zip"))
+    assert np.load(out / "eval" / "evaluations.npz")["timesteps"].size >= 1
+
+
+def test_train_rejects_bad_input(tmp_path, capsys):
+    assert main(["train", "--env", "Nope-v0", "--out", str(tmp_path)]) == 2
+    assert "Nope-v0" in capsys.readouterr().err
+    assert main(["train", "--algo", "dqn", "--out", str(tmp_path)]) == 2
+    assert main(["train", "--resume", "--out", str(tmp_path / "empty")]) == 2

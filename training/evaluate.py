@@ -1,0 +1,107 @@
+"""Evaluate a trained knot policy: deterministic actions, saved normalisation, J and metrics.
+
+``uav-spline evaluate --model DIR [--scenarios test|train|SUITE|DIR|FILE] [--n 32]`` runs the
+``ppo`` solver with the policy in ``DIR`` (training statistics frozen, no reward
+normalisation: the solver reads the saved observation statistics and acts
+deterministically) on each scenario and prints the same metrics as ``uav-spline compare``,
+with the chord-length baseline's J beside it. ``--csv FILE`` also writes the rows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import os
+import tempfile
+from pathlib import Path
+
+from training.errors import InputError
+
+__all__ = ["add_arguments", "evaluate_policy", "run"]
+
+
+def _scenarios(spec: str, n: int):
+    from training.compare import resolve_scenarios
+    from uav_spline_env.scenarios import bank
+
+    if spec in ("train", "test"):
+        return bank(spec, n)
+    return resolve_scenarios(spec)
+
+
+def evaluate_policy(model_dir: Path, scenarios) -> list[dict[str, object]]:
+    """One row per scenario: the policy's solution metrics and the chord baseline's J."""
+    from agents.baselines import ChordSolver
+    from agents.learned import PPOSolver
+    from agents.registry import SolverUnavailable
+    from training.report import row_from_solution
+    from uav_spline_env.config import SplineConfig
+    from uav_spline_env.problem import Problem
+
+    try:
+        solver = PPOSolver(model_dir=str(model_dir))
+    except SolverUnavailable as exc:
+        raise InputError(f"--model: {exc}") from None
+    chord = ChordSolver()
+    rows = []
+    for sc in scenarios:
+        problem = Problem.from_scenario(sc, spline=SplineConfig(n_control=solver.policy.n_control))
+        sol = solver.solve(problem, seed=0)
+        row = row_from_solution(sol)
+        row["chord_cost_total"] = chord.solve(problem).evaluation.total
+        rows.append(row)
+    return rows
+
+
+def _format(rows: list[dict[str, object]]) -> str:
+    head = ("scenario", "J", "J chord", "J/chord", "length m", "kappa max", "SR",
+            "clear. m", "coll.-free", "time ms")
+    lines = ["  ".join(f"{h:>12s}" for h in head)]
+    for r in rows:
+        j, jc = float(r["cost_total"]), float(r["chord_cost_total"])
+        vals = (str(r["scenario"]), f"{j:.3f}", f"{jc:.3f}", f"{j / jc:.3f}",
+                f"{r['length_m']:.1f}", f"{r['max_curvature_per_m']:.4f}",
+                f"{r['straightness_ratio']:.4f}", f"{r['min_clearance_m']:.2f}",
+                str(r["collision_free"]), f"{1e3 * float(r['compute_time_s']):.2f}")
+        lines.append("  ".join(f"{v:>12s}" for v in vals))
+    n = len(rows)
+    if n:
+        import numpy as np
+
+        ratio = np.array([float(r["cost_total"]) / float(r["chord_cost_total"]) for r in rows])
+        free = sum(bool(r["collision_free"]) for r in rows)
+        lines.append(
+            f"{n} scenarios: median J/chord {np.median(ratio):.3f}, better than chord on "
+            f"{int((ratio < 1).sum())}/{n}, collision-free {free}/{n}, mean time "
+            f"{1e3 * np.mean([float(r['compute_time_s']) for r in rows]):.2f} ms"
+        )
+    return "\n".join(lines)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--model", type=Path, required=True, help="folder written by uav-spline train")
+    p.add_argument("--scenarios", default="test",
+                   help="test or train (the env's bank splits), a suite, a folder or a file")
+    p.add_argument("--n", type=int, default=32, help="scenarios drawn from a split (default 32)")
+    p.add_argument("--csv", type=Path, default=None, help="also write the rows to this CSV")
+
+
+def run(args: argparse.Namespace) -> int:
+    if not (args.model / "model.zip").exists() and not args.model.is_file():
+        raise InputError(f"--model: no model.zip in {args.model}")
+    if args.n <= 0:
+        raise InputError("--n must be positive")
+    rows = evaluate_policy(args.model, _scenarios(args.scenarios, args.n))
+    print(_format(rows))
+    if args.csv is not None:
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+        args.csv.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=args.csv.parent, suffix=".tmp")
+        with os.fdopen(fd, "w") as fh:
+            fh.write(buf.getvalue())
+        os.replace(tmp, args.csv)
+    return 0
