@@ -1,7 +1,10 @@
 """Solvers by method name: the one registry the CLI and the comparison harness use.
 
 Factories are imported lazily so that a solver with optional dependencies (a trained policy,
-``cma``) costs nothing until it is asked for.
+``cma``) costs nothing until it is asked for. A factory whose optional requirement is missing
+(no trained policy file, a package not installed) raises :class:`SolverUnavailable` with a
+one-line reason; the comparison harness then leaves that method out of its default list with a
+logged note, and refuses it when it is asked for by name.
 """
 
 from __future__ import annotations
@@ -11,7 +14,7 @@ from importlib import import_module
 
 from agents.solver import Solver
 
-__all__ = ["METHODS", "available_methods", "make_solver"]
+__all__ = ["METHODS", "SolverUnavailable", "available_methods", "make_solver"]
 
 #: Method name -> ``"module:factory"``; the factory takes keyword options and returns a Solver.
 METHODS: dict[str, str] = {
@@ -19,7 +22,23 @@ METHODS: dict[str, str] = {
     "uniform": "agents.baselines:UniformSolver",
     "chord": "agents.baselines:ChordSolver",
     "fitpack": "agents.baselines:FitpackSolver",
+    "chord+refine": "agents.refine:ChordRefineSolver",
+    "ga": "agents.ga:GASolver",
+    "ga+refine": "agents.ga:GARefineSolver",
+    "cmaes": "agents.search:CMAESSolver",
+    "random": "agents.search:RandomSearchSolver",
+    "ppo": "agents.learned:PPOSolver",
+    "ppo+refine": "agents.learned:PPORefineSolver",
+    "ppo+ga": "agents.learned:PPOGASolver",
 }
+
+
+class SolverUnavailable(RuntimeError):
+    """A registered solver cannot be built here (e.g. its trained policy or package is missing).
+
+    ``str()`` is a one-line reason. Raised by a factory (or by :func:`make_solver` when the
+    factory's module cannot be imported).
+    """
 
 
 def available_methods() -> list[str]:
@@ -34,9 +53,15 @@ def make_solver(name: str, **options: object) -> Solver:
     ------
     KeyError
         For an unknown name, with the valid names in the message.
+    SolverUnavailable
+        When the solver's optional requirements are missing here.
     """
     if name not in METHODS:
         raise KeyError(f"unknown method {name!r}; choose from {', '.join(METHODS)}")
     module, attr = METHODS[name].split(":")
-    factory: Callable[..., Solver] = getattr(import_module(module), attr)
+    try:
+        mod = import_module(module)
+    except ImportError as exc:
+        raise SolverUnavailable(f"method {name!r} needs {exc.name or module}: {exc}") from exc
+    factory: Callable[..., Solver] = getattr(mod, attr)
     return factory(**options)

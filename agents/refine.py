@@ -1,0 +1,348 @@
+"""Curvature-aware control-point refinement (paper section 3.3).
+
+With the knots fixed, the interior control points are moved by L-BFGS-B (scipy) on J, using
+the exact analytic gradient :func:`uav_spline_env.cost.cost_and_gradient`; the first and last
+control points stay pinned to start and goal. The refinement concentrates on the violations:
+
+1. a *local* pass moves only the control points whose support touches a violating cost sample
+   (curvature above ``kappa_max``, speed or acceleration above the limits, clearance below
+   buffer + margin, or outside the airspace), at most ``local_iter`` iterations;
+2. a *global* pass then moves every interior control point, at most ``max_iter`` iterations;
+   if a control point ends outside the airspace box, the global pass is repeated with every
+   control point bounded to the box (L-BFGS-B bounds): a B-spline lies in the convex hull of
+   its control points, so the curve is then inside the airspace. (The airspace penalty of J is
+   too weak to keep a curve that starts in a corner of the airspace from grazing out of it.)
+
+If the result is still not *safe* — collision-free (clearance >= buffer) and inside the
+airspace, by the exact dense check of :func:`uav_spline_env.evaluation.evaluate` — the obstacle
+weight (which also weighs the airspace penalty) is multiplied by ``obstacle_boost`` and both
+passes are repeated from the last result, at most ``max_retries`` times. The raised weight is
+only a tool: every candidate is scored with the problem's *original* cost configuration, and
+the one returned is
+
+* the safe candidate with the lowest original J, if there is one (this may have a higher
+  original J than the input when the input is not safe: a collision-free curve is preferred
+  to a lower J), else
+* the candidate with the lowest original J, the input included (so J never gets worse), and
+  ``safe`` is reported as ``False``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.optimize import Bounds, minimize
+
+from agents.solver import make_solution
+from uav_spline_env.bspline import Spline
+from uav_spline_env.cost import cost_and_gradient, gradient_bases
+from uav_spline_env.evaluation import evaluate
+from uav_spline_env.problem import Problem
+from uav_spline_env.solution import Solution
+
+__all__ = [
+    "ChordRefineSolver",
+    "RefineConfig",
+    "RefineResult",
+    "escalation",
+    "refine",
+    "violating_samples",
+]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class RefineConfig:
+    """Settings of the refinement.
+
+    Parameters
+    ----------
+    local_iter : int
+        L-BFGS-B iterations of the local pass on the violating control points (default 60;
+        0 skips the pass).
+    max_iter : int
+        L-BFGS-B iterations of the global pass on all interior control points (default 300).
+    ftol : float
+        L-BFGS-B relative reduction of J that stops a pass (default 1e-10).
+    step_m : float
+        Scale of the optimisation variables, m: they are control-point offsets divided by
+        ``step_m``, so the optimiser's tolerances act on a metre-like scale (default 10).
+    obstacle_boost : float
+        Factor applied to the obstacle weight on each retry (default 4).
+    max_retries : int
+        Retries with a raised obstacle weight while the exact clearance is violated
+        (default 3).
+    """
+
+    local_iter: int = 60
+    max_iter: int = 300
+    ftol: float = 1e-10
+    step_m: float = 10.0
+    obstacle_boost: float = 4.0
+    max_retries: int = 3
+
+
+@dataclass(frozen=True)
+class RefineResult:
+    """Outcome of :func:`refine`.
+
+    Attributes
+    ----------
+    spline : Spline
+        The returned curve (same knots as the input).
+    cost : float
+        Its J under the problem's original cost configuration.
+    initial_cost : float
+        J of the input spline.
+    safe : bool
+        ``spline`` is collision-free and inside the airspace (exact dense check,
+        :func:`uav_spline_env.evaluation.evaluate`).
+    evaluations : int
+        J (and gradient) evaluations, all passes and retries.
+    retries : int
+        Retries with a raised obstacle weight that were run.
+    obstacle_weight : float
+        Obstacle weight of the pass that produced ``spline`` (the original one for the input).
+    history : tuple of float
+        Original J of the input and after each pass.
+    """
+
+    spline: Spline
+    cost: float
+    initial_cost: float
+    safe: bool
+    evaluations: int
+    retries: int
+    obstacle_weight: float
+    history: tuple[float, ...]
+
+
+def violating_samples(problem: Problem, mats: list[np.ndarray], c: np.ndarray) -> np.ndarray:
+    """Which cost samples violate a limit, shape ``(S,)`` bool.
+
+    A sample violates when its curvature exceeds ``kappa_max``, its speed or acceleration
+    exceeds the UAV limits (flown at cruise speed over the curve's length), it lies within
+    buffer + margin of an obstacle, or it is outside the airspace.
+
+    Parameters
+    ----------
+    problem : Problem
+    mats : list of ndarray
+        :func:`uav_spline_env.cost.gradient_bases` of the knots.
+    c : ndarray, shape (n, 3)
+        Control points, m.
+    """
+    lim = problem.cost_config.limits
+    B0, B1, B2 = mats[:3]
+    X, V, A = B0 @ c, B1 @ c, B2 @ c
+    sp = np.maximum(np.linalg.norm(V, axis=1), 1e-9)
+    kappa = np.linalg.norm(np.cross(V, A), axis=1) / sp**3
+    T = max(float((problem.sample_weights * sp).sum()), 1e-9) / lim.v_cruise_mps
+    reach = problem.scenario.buffer + problem.cost_config.clearance_margin_m
+    return (
+        (kappa > lim.kappa_max_per_m)
+        | (sp / T > lim.v_max_mps)
+        | (np.linalg.norm(A, axis=1) / T**2 > lim.a_max_mps2)
+        | (problem.band.distance(X) < reach)
+        | (problem.scenario.bounds_distance(X) < 0.0)
+    )
+
+
+def _in_box(problem: Problem, c: np.ndarray) -> bool:
+    lo, hi = problem.scenario.bounds_array.T
+    return bool(np.all((c >= lo) & (c <= hi)))
+
+
+def _minimize(
+    problem: Problem,
+    knots: np.ndarray,
+    mats: list[np.ndarray],
+    c: np.ndarray,
+    free: np.ndarray,
+    max_iter: int,
+    cfg: RefineConfig,
+    in_box: bool = False,
+) -> tuple[np.ndarray, int]:
+    """L-BFGS-B on the control points ``free`` (indices into the interior ones).
+
+    With ``in_box`` the control points are bounded to the airspace (the start is projected
+    into it first), so the curve, inside the convex hull of its control points, is too.
+    """
+    scale = cfg.step_m
+    base = c.copy()
+    count = 0
+
+    def fun(x: np.ndarray) -> tuple[float, np.ndarray]:
+        nonlocal count
+        count += 1
+        trial = base.copy()
+        trial[free] += scale * x.reshape(-1, 3)
+        J, grad = cost_and_gradient(problem, knots, trial, mats)
+        if not np.isfinite(J):
+            return float("inf"), np.zeros_like(x)
+        return J, scale * grad[free].ravel()
+
+    x0 = np.zeros(3 * len(free))
+    bounds = None
+    if in_box:
+        lo, hi = problem.scenario.bounds_array.T
+        bounds = Bounds(((lo - base[free]) / scale).ravel(), ((hi - base[free]) / scale).ravel())
+        x0 = np.clip(x0, bounds.lb, bounds.ub)
+    res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=bounds,
+                   options={"maxiter": max_iter, "ftol": cfg.ftol, "gtol": 1e-9})
+    out = base.copy()
+    out[free] += scale * res.x.reshape(-1, 3)
+    return out, count
+
+
+def refine(problem: Problem, spline: Spline, config: RefineConfig | None = None) -> RefineResult:
+    """Refine the interior control points of a cubic spline with its knots fixed.
+
+    Parameters
+    ----------
+    problem : Problem
+    spline : Spline
+        Degree ``problem.degree``; its end control points are kept exactly.
+    config : RefineConfig, optional
+
+    Returns
+    -------
+    RefineResult
+        See the module notes for which candidate is returned.
+    """
+    cfg = config or RefineConfig()
+    knots = np.asarray(spline.knots, dtype=float)
+    c0 = np.asarray(spline.control_points, dtype=float)
+    n = len(c0)
+    mats = gradient_bases(problem, knots, problem.degree)
+    interior = np.arange(1, n - 1)
+    weights = problem.cost_config.weights
+
+    def original_cost(c: np.ndarray) -> float:
+        J = float(problem.cost(knots, c).total[0])
+        return J if np.isfinite(J) else float("inf")
+
+    def exact_safe(c: np.ndarray) -> bool:
+        m = evaluate(problem, Spline(knots, c, spline.degree)).metrics
+        return bool(m.collision_free and m.inside_bounds)
+
+    J0 = original_cost(c0)
+    candidates = [(J0, exact_safe(c0), c0, weights.obstacle)]
+    history = [J0]
+    evaluations = 1
+    c = c0
+    retries = 0
+    for attempt in range(cfg.max_retries + 1):
+        w_obs = weights.obstacle * cfg.obstacle_boost**attempt
+        prob = problem if attempt == 0 else replace(
+            problem, cost_config=replace(problem.cost_config,
+                                         weights=replace(weights, obstacle=w_obs)))
+        if cfg.local_iter > 0:
+            bad = violating_samples(prob, mats, c)
+            touch = np.abs(mats[0][bad]).sum(axis=0) > 0 if bad.any() else np.zeros(n, bool)
+            local = interior[touch[1:-1]]
+            if 0 < len(local) < len(interior):
+                c, k = _minimize(prob, knots, mats, c, local, cfg.local_iter, cfg)
+                evaluations += k
+        c, k = _minimize(prob, knots, mats, c, interior, cfg.max_iter, cfg)
+        evaluations += k
+        if not _in_box(problem, c):
+            c, k = _minimize(prob, knots, mats, c, interior, cfg.max_iter, cfg, in_box=True)
+            evaluations += k
+        J = original_cost(c)
+        ok = exact_safe(c)
+        history.append(J)
+        candidates.append((J, ok, c, w_obs))
+        retries = attempt
+        if ok:
+            break
+    free = [cand for cand in candidates if cand[1]]
+    J, ok, c, w_obs = min(free or candidates, key=lambda cand: cand[0])
+    if not ok:
+        logger.info("refine on %s: still not safe after %d retries (J %.4g)",
+                    problem.scenario.name, retries, J)
+    elif J > J0:
+        logger.info("refine on %s: safe result kept although J rose %.4g -> %.4g "
+                    "(the input is not safe)", problem.scenario.name, J0, J)
+    return RefineResult(
+        spline=Spline(knots, c, spline.degree),
+        cost=J,
+        initial_cost=J0,
+        safe=ok,
+        evaluations=evaluations,
+        retries=retries,
+        obstacle_weight=w_obs,
+        history=tuple(history),
+    )
+
+
+def escalation(problem: Problem, growth: float, max_growth: int) -> Iterator[Problem]:
+    """The problem, then copies with more control points, for solvers that escalate.
+
+    Yields ``problem`` and then up to ``max_growth`` copies whose ``n_control`` grows by the
+    factor ``growth`` each time (rounded, at least +1), capped at ``max(n_control, W)`` with
+    ``W`` the number of raw waypoints; the cost configuration is unchanged. A solver moves to
+    the next one only when it found no safe curve: a 14-control-point cubic cannot
+    follow, say, three zig-zagging 35 m wall gaps, while 21 can.
+    """
+    yield problem
+    n = problem.n_control
+    cap = max(n, len(problem.waypoints))
+    for _ in range(max_growth):
+        nxt = min(max(int(round(n * growth)), n + 1), cap)
+        if nxt <= n:
+            return
+        n = nxt
+        logger.info("%s: escalating to %d control points", problem.scenario.name, n)
+        yield replace(problem, spline=replace(problem.spline, n_control=n))
+
+
+@dataclass(frozen=True)
+class ChordRefineSolver:
+    """Chord-length knots, pinned least-squares fit, then :func:`refine` (the analytic pipeline).
+
+    With ``max_growth > 0``, a refined curve that is not safe is tried again with more
+    control points (:func:`escalation`; the returned spline then has more than
+    ``problem.n_control``). Off by default: the baseline keeps the problem's control points and
+    reports a failure as such.
+
+    Parameters
+    ----------
+    name : str
+        Method name (default ``"chord+refine"``).
+    config : RefineConfig
+        Refinement settings.
+    growth : float
+        Control-point growth factor per escalation step (default 1.5).
+    max_growth : int
+        Escalation steps at most (default 0: none; 2 would be 14 -> 21 -> 32 control points).
+    """
+
+    name: str = "chord+refine"
+    config: RefineConfig = field(default_factory=RefineConfig)
+    growth: float = 1.5
+    max_growth: int = 0
+
+    def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
+        t0 = time.perf_counter()
+        evaluations = 0
+        best: RefineResult | None = None
+        for prob in escalation(problem, self.growth, self.max_growth):
+            res = refine(prob, prob.spline_from_knots(prob.chord_knots()), self.config)
+            evaluations += res.evaluations + 1
+            if best is None or (res.safe and not best.safe):
+                best = res
+            if res.safe:
+                break
+        assert best is not None
+        if not best.safe:
+            logger.warning("%s on %s: no safe (collision-free, in-bounds) curve found", self.name,
+                           problem.scenario.name)
+        elapsed = time.perf_counter() - t0
+        return make_solution(problem, self.name, best.spline, elapsed, evaluations, seed,
+                             best.history)

@@ -1,0 +1,95 @@
+"""Control-point refinement: never worse, ends pinned, honest about collisions."""
+
+import numpy as np
+import pytest
+
+from agents.refine import ChordRefineSolver, RefineConfig, escalation, refine, violating_samples
+from uav_spline_env.cost import gradient_bases
+from uav_spline_env.evaluation import evaluate
+from uav_spline_env.problem import Problem
+from uav_spline_env.scenarios import paper_like, wall_gap
+
+
+@pytest.fixture(scope="module")
+def problem() -> Problem:
+    return Problem.from_scenario(wall_gap())
+
+
+@pytest.fixture(scope="module")
+def paper_problem() -> Problem:
+    return Problem.from_scenario(paper_like(1))
+
+
+def _check_result(pb: Problem, spline, res):
+    np.testing.assert_array_equal(res.spline.knots, spline.knots)
+    np.testing.assert_array_equal(res.spline.control_points[[0, -1]],
+                                  spline.control_points[[0, -1]])
+    np.testing.assert_array_equal(res.spline.control_points[0], pb.scenario.start)
+    np.testing.assert_array_equal(res.spline.control_points[-1], pb.scenario.goal)
+    lo, hi = pb.scenario.bounds_array.T
+    assert np.all((res.spline.control_points >= lo) & (res.spline.control_points <= hi))
+    ev = evaluate(pb, res.spline)
+    assert res.cost == pytest.approx(ev.total, rel=1e-12)
+    assert res.safe == (ev.collision_free and ev.metrics.inside_bounds)
+    assert res.initial_cost == pytest.approx(evaluate(pb, spline).total, rel=1e-12)
+
+
+@pytest.mark.parametrize("name", ["problem", "paper_problem"])
+def test_refinement_fixes_the_chord_fit_and_keeps_ends_and_knots(request, name):
+    pb = request.getfixturevalue(name)
+    spline = pb.spline_from_knots(pb.chord_knots())
+    assert not evaluate(pb, spline).collision_free  # the plain fit cuts a corner
+    res = refine(pb, spline)
+    _check_result(pb, spline, res)
+    assert res.safe and res.cost < 0.1 * res.initial_cost
+
+
+def test_refinement_never_worsens_j(problem):
+    # From an already refined curve, and with a tiny iteration budget.
+    first = refine(problem, problem.spline_from_knots(problem.chord_knots()))
+    again = refine(problem, first.spline, RefineConfig(max_iter=5, local_iter=2))
+    _check_result(problem, first.spline, again)
+    assert again.cost <= first.cost
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        interior = problem.repair(problem.chord_knots() + rng.normal(0, 0.02, problem.n_interior))
+        s = problem.spline_from_knots(interior)
+        res = refine(problem, s, RefineConfig(max_iter=20, local_iter=5, max_retries=0))
+        assert res.cost <= res.initial_cost
+
+
+def test_failure_is_reported_and_weight_retries_are_bounded():
+    # A raw track straight through the wall (not its gap): the refinement cannot pull the curve
+    # out, the weight retries run out, and the result says so; J is still no worse.
+    sc = wall_gap()
+    a, b, c = np.array([0, 0, 20.0]), np.array([990, 300, 100.0]), np.array([2000, 1800, 200.0])
+    t = np.linspace(0, 1, 20)[:, None]
+    pb = Problem(sc, np.vstack([a + (b - a) * t[:-1], b + (c - b) * t]))
+    spline = pb.spline_from_knots(pb.chord_knots())
+    res = refine(pb, spline, RefineConfig(max_iter=3, local_iter=0, max_retries=2))
+    assert not res.safe and res.retries == 2
+    assert res.obstacle_weight in (10.0, 10.0 * 4, 10.0 * 16)
+    assert res.cost < res.initial_cost
+    assert len(res.history) == 1 + 3 and res.cost == min(res.history)
+    _check_result(pb, spline, res)
+
+
+def test_violating_samples_flag_the_collision(problem):
+    spline = problem.spline_from_knots(problem.chord_knots())
+    mats = gradient_bases(problem, spline.knots)
+    bad = violating_samples(problem, mats, spline.control_points)
+    assert bad.shape == problem.sample_params.shape and bad.any() and not bad.all()
+
+
+def test_escalation_grows_the_control_points(problem):
+    probs = list(escalation(problem, 1.5, 2))
+    assert [p.n_control for p in probs] == [14, 21, 32][: len(probs)]
+    assert probs[0] is problem and all(p.cost_config == problem.cost_config for p in probs)
+    assert list(escalation(problem, 1.5, 0)) == [problem]
+
+
+def test_chord_refine_solver(problem):
+    sol = ChordRefineSolver().solve(problem, seed=0)
+    assert sol.method == "chord+refine" and sol.evaluation.collision_free
+    assert sol.evaluations > 1 and sol.compute_time_s > 0
+    assert sol.history[-1] == pytest.approx(sol.evaluation.total, rel=1e-12)

@@ -1,0 +1,138 @@
+"""`uav-spline compare`: outputs, resuming, bad input, the Table-2 summary."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from agents import registry
+from training import compare
+from training.cli import main
+from training.report import COLUMNS, _mean_ci, format_markdown, read_rows
+from uav_spline_env.cost import TERMS
+from uav_spline_env.io import save_scenario
+from uav_spline_env.scenarios import wall_gap
+
+CHEAP = "uniform,chord"
+
+
+@pytest.fixture(scope="module")
+def scenario_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("scenarios")
+    save_scenario(wall_gap(), d / "wall-gap.json")
+    return d
+
+
+def _compare(scenario_dir, out, methods=CHEAP, *extra):
+    return main(["compare", "--scenarios", str(scenario_dir), "--methods", methods,
+                 "--seeds", "1", "--out", str(out), "--workers", "1", "--no-figures", *extra])
+
+
+def _csv(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_compare_writes_rows_and_solutions_then_resumes(scenario_dir, tmp_path, monkeypatch,
+                                                        capsys):
+    out = tmp_path / "run"
+    assert _compare(scenario_dir, out) == 0
+    printed = capsys.readouterr().out
+    assert "| uniform |" in printed and "| chord |" in printed
+    rows = _csv(out / "results.csv")
+    assert [(r["scenario"], r["method"], r["seed"]) for r in rows] == [
+        ("wall-gap", "uniform", "0"), ("wall-gap", "chord", "0")]
+    assert list(rows[0]) == list(COLUMNS)
+    assert {f"cost_{t}" for t in TERMS} <= set(rows[0])
+    for r in rows:
+        sol = json.loads((out / "solutions" / f"wall-gap__{r['method']}__seed0.json").read_text())
+        assert float(r["cost_total"]) == sol["cost"]["total"]
+        assert float(r["length_m"]) == sol["metrics"]["length_m"]
+        assert (r["collision_free"] == "True") == sol["metrics"]["collision_free"]
+    assert "Collision-free" in (out / "results.md").read_text()
+    before = (out / "results.csv").read_text()
+
+    # Second run: nothing is recomputed.
+    def boom(task):
+        raise AssertionError(f"recomputed {task.method}")
+
+    monkeypatch.setattr(compare, "solve_task", boom)
+    assert _compare(scenario_dir, out) == 0
+    assert (out / "results.csv").read_text() == before
+    assert "2 reused" in capsys.readouterr().out
+
+    # A lost solution file (an interrupted run) is redone, and only that one.
+    monkeypatch.undo()
+    done = []
+    original = compare.solve_task
+    monkeypatch.setattr(compare, "solve_task", lambda t: done.append(t.method) or original(t))
+    (out / "solutions" / "wall-gap__chord__seed0.json").unlink()
+    assert _compare(scenario_dir, out) == 0
+    assert done == ["chord"]
+    assert len(_csv(out / "results.csv")) == 2
+
+
+def test_compare_in_worker_processes_with_figures(scenario_dir, tmp_path):
+    out = tmp_path / "par"
+    code = main(["compare", "--scenarios", str(scenario_dir), "--methods", "polyline,chord",
+                 "--seeds", "2", "--out", str(out), "--workers", "2"])
+    assert code == 0
+    assert len(read_rows(out / "results.csv")) == 4
+    assert len(list((out / "solutions").glob("*.json"))) == 4
+    figs = {p.name for p in (out / "figures").glob("*.png")}
+    assert {"wall-gap__paths.png", "wall-gap__curvature.png"} <= figs
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--methods", "chord,nope"], "unknown method 'nope'"),
+        (["--methods", " , "], "no method"),
+        (["--scenarios", "/no/such/dir"], "not a folder, a scenario file or a suite"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, needle):
+    assert main(["compare", "--out", str(tmp_path / "o"), "--no-figures", *args]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o" / "results.csv").exists()
+
+
+def test_bad_scenario_file_exits_2_naming_it(tmp_path, capsys):
+    d = tmp_path / "sc"
+    d.mkdir()
+    (d / "broken.json").write_text('{"bounds": [[0, 1]], "start": [0, 0, 0], "goal": [1, 1, 1]}')
+    assert _compare(d, tmp_path / "o") == 2
+    err = capsys.readouterr().err.strip()
+    assert "broken.json" in err and len(err.splitlines()) == 1
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert _compare(empty, tmp_path / "o") == 2
+    assert "no *.json" in capsys.readouterr().err
+
+
+def test_unavailable_methods_are_left_out_of_the_default_list(monkeypatch, caplog):
+    monkeypatch.setitem(registry.METHODS, "ghost", "agents.no_such_module:Ghost")
+    methods = compare.resolve_methods(None)
+    assert "ghost" not in methods and "chord" in methods
+    assert "leaving out method 'ghost'" in caplog.text
+    with pytest.raises(compare.InputError, match="unavailable"):
+        compare.resolve_methods("chord,ghost")
+
+
+def test_summary_interval_and_change_vs_chord():
+    x = [1.0, 2.0, 4.0]
+    mean, half = _mean_ci(x)
+    lo, hi = stats.t.interval(0.95, 2, loc=np.mean(x), scale=stats.sem(x))
+    assert mean == pytest.approx(np.mean(x)) and half == pytest.approx((hi - lo) / 2)
+    base = {c: 1.0 for c in COLUMNS if c not in ("scenario", "method", "seed")}
+    rows = [dict(base, scenario="s", method="chord", seed=0, length_m=100.0, cost_total=10.0,
+                 collision_free=False),
+            dict(base, scenario="s", method="ga+refine", seed=0, length_m=90.0, cost_total=2.0,
+                 collision_free=True)]
+    text = format_markdown(rows, ["chord", "ga+refine"], ["s"], 1)
+    line = next(s for s in text.splitlines() if s.startswith("| ga+refine |"))
+    assert "-10.0 %" in line and "-80.0 %" in line and "100 %" in line
+    assert "10.000*" in text

@@ -1,0 +1,333 @@
+"""Compare path-smoothing methods on scenarios and reproduce the paper's Table 2.
+
+``uav-spline compare [--scenarios DIR|FILE|SUITE] [--methods a,b,...] [--seeds N] [--out DIR]
+[--workers W]`` solves every scenario x method x seed (seeds ``0 .. N-1``) in parallel worker
+processes and writes, under ``--out``:
+
+* ``results.csv`` — one row per scenario x method x seed (:data:`training.report.COLUMNS`),
+  rewritten atomically after each finished run, so it never holds a half-written row;
+* ``solutions/<scenario>__<method>__seed<N>.json`` — the solution files (DESIGN.md format);
+* ``results.md`` — the Table-2-style summary (also printed) and J per scenario;
+* ``figures/<scenario>__paths.png`` (top and side view, raw polyline and every method's path),
+  ``figures/<scenario>__curvature.png`` (curvature along arc length against kappa_max) and
+  ``figures/convergence.png`` (best J of the GA, CMA-ES and random search), for seed 0.
+
+A run whose row and solution file both exist is skipped, so rerunning an interrupted sweep with
+the same ``--out`` finishes only what is missing. The default (no arguments) is the ``default``
+suite (``paper5`` plus the fixed layouts) with every available method. Methods whose optional
+requirements are missing (:class:`agents.registry.SolverUnavailable`) are left out of the
+default list with a logged note.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import re
+import sys
+from collections.abc import Iterator
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from contextlib import contextmanager
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from agents.registry import SolverUnavailable, available_methods, make_solver
+from training.errors import InputError
+from training.report import format_markdown, read_rows, row_from_solution, row_key, write_rows
+from uav_spline_env.io import load_scenario
+from uav_spline_env.problem import Problem
+from uav_spline_env.scenarios import SUITES, suite
+from uav_spline_env.solution import read_solution, write_solution
+from uav_spline_env.world import Scenario
+
+__all__ = ["Task", "add_arguments", "resolve_methods", "resolve_scenarios", "run", "solve_task"]
+
+logger = logging.getLogger(__name__)
+
+DEFAULT_OUT = Path("runs/compare")
+#: Methods whose convergence history is plotted.
+SEARCH_METHODS = ("ga", "cmaes", "random")
+_BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@dataclass(frozen=True)
+class Task:
+    """One run: a method on a scenario with a seed.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    waypoints : ndarray, shape (W, 3)
+        The raw track, planned once in the main process (workers do not replan).
+    method : str
+    seed : int
+    solution_path : str
+        Where the worker writes the solution file.
+    """
+
+    scenario: Scenario
+    waypoints: np.ndarray
+    method: str
+    seed: int
+    solution_path: str
+
+
+def solve_task(task: Task) -> dict[str, object]:
+    """Solve one task (in a worker process), write its solution file, return its CSV row."""
+    problem = Problem(task.scenario, task.waypoints)
+    solution = make_solver(task.method).solve(problem, seed=task.seed)
+    write_solution(task.solution_path, solution)
+    return row_from_solution(solution)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be positive, got {value}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``compare`` options to a (sub)parser."""
+    parser.add_argument("--scenarios", default="default",
+                        help="folder of scenario JSON files, one file, or a suite name "
+                             f"({', '.join(sorted(SUITES))}; default: default)")
+    parser.add_argument("--methods", default=None,
+                        help="comma-separated method names (default: every available method)")
+    parser.add_argument("--seeds", type=_positive_int, default=1,
+                        help="number of seeds, run as 0 .. N-1 (default 1)")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                        help=f"output folder (default {DEFAULT_OUT})")
+    parser.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
+                        help="worker processes (default: the machine's cores)")
+    parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+
+
+def resolve_scenarios(spec: str) -> list[Scenario]:
+    """Scenarios from a folder of ``*.json`` files (sorted by name), one file, or a suite name.
+
+    Raises
+    ------
+    InputError
+        Nothing matches, the folder has no scenario files, or two scenarios share a name.
+    ScenarioError
+        A file is invalid (one-line message naming the file and field).
+    """
+    path = Path(spec)
+    if path.is_dir():
+        files = sorted(path.glob("*.json"))
+        if not files:
+            raise InputError(f"--scenarios: no *.json scenario files in {spec}")
+        scenarios = [load_scenario(f) for f in files]
+    elif path.is_file():
+        scenarios = [load_scenario(path)]
+    elif spec in SUITES:
+        scenarios = suite(spec)
+    else:
+        raise InputError(f"--scenarios: {spec!r} is not a folder, a scenario file or a suite "
+                         f"({', '.join(sorted(SUITES))})")
+    names = [s.name for s in scenarios]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise InputError(f"--scenarios: scenario name {dup[0]!r} is used more than once")
+    return scenarios
+
+
+def resolve_methods(spec: str | None) -> list[str]:
+    """Method names from ``--methods`` (validated), or every available method.
+
+    Raises
+    ------
+    InputError
+        An unknown or unavailable method was asked for by name.
+    """
+    registered = available_methods()
+    if spec is None:
+        methods = []
+        for name in registered:
+            try:
+                make_solver(name)
+            except SolverUnavailable as exc:
+                logger.warning("leaving out method %r: %s", name, exc)
+                continue
+            methods.append(name)
+        return methods
+    methods = [m.strip() for m in spec.split(",") if m.strip()]
+    if not methods:
+        raise InputError("--methods: no method given")
+    for name in methods:
+        if name not in registered:
+            raise InputError(f"--methods: unknown method {name!r} (choose from "
+                             f"{', '.join(registered)})")
+        try:
+            make_solver(name)
+        except SolverUnavailable as exc:
+            raise InputError(f"--methods: method {name!r} is unavailable: {exc}") from None
+    return list(dict.fromkeys(methods))
+
+
+def _file_stem(name: str) -> str:
+    """A scenario or method name made safe for a file name."""
+    return re.sub(r"[^A-Za-z0-9_.+-]", "_", name)
+
+
+def solution_file(out: Path, scenario: str, method: str, seed: int) -> Path:
+    """``<out>/solutions/<scenario>__<method>__seed<N>.json``."""
+    return out / "solutions" / f"{_file_stem(scenario)}__{_file_stem(method)}__seed{seed}.json"
+
+
+def _run_tasks(
+    pending: list[Task],
+    rows: dict[tuple[str, str, int], dict[str, object]],
+    csv_path: Path,
+    workers: int,
+    total: int,
+) -> list[str]:
+    """Run the pending tasks, saving each finished row at once; return failure messages."""
+    from tqdm import tqdm
+
+    failures: list[str] = []
+    bar = tqdm(total=total, initial=total - len(pending), desc="compare", unit="run",
+               file=sys.stderr, disable=None, dynamic_ncols=True)
+
+    def finish(task: Task, row: dict[str, object] | None, exc: BaseException | None) -> None:
+        if exc is not None:
+            msg = f"{task.scenario.name} / {task.method} / seed {task.seed}: " \
+                  f"{type(exc).__name__}: {exc}"
+            logger.error("run failed: %s", msg)
+            failures.append(msg)
+        else:
+            rows[row_key(row)] = row
+            write_rows(csv_path, rows.values())
+        bar.update()
+
+    try:
+        if workers == 1 or len(pending) <= 1:
+            for task in pending:
+                try:
+                    row = solve_task(task)
+                except Exception as exc:  # noqa: BLE001 - one failed run must not stop the sweep
+                    finish(task, None, exc)
+                else:
+                    finish(task, row, None)
+        else:
+            with _single_threaded_blas(), ProcessPoolExecutor(
+                max_workers=min(workers, len(pending)), mp_context=get_context("spawn")
+            ) as pool:
+                futures = {pool.submit(solve_task, t): t for t in pending}
+                waiting = set(futures)
+                while waiting:
+                    done, waiting = wait(waiting, return_when=FIRST_COMPLETED)
+                    for fut in done:
+                        exc = fut.exception()
+                        finish(futures[fut], None if exc else fut.result(), exc)
+    finally:
+        bar.close()
+    return failures
+
+
+@contextmanager
+def _single_threaded_blas() -> Iterator[None]:
+    """Environment for worker processes started inside: one BLAS / OpenMP thread each.
+
+    The workers already run in parallel; threaded BLAS on the solvers' tiny matrices (scipy's
+    L-BFGS-B above all) only adds synchronisation, up to 100x slower on a loaded machine.
+    Spawned workers read these variables when they import numpy; this process is unaffected.
+    """
+    saved = {k: os.environ.get(k) for k in _BLAS_THREAD_VARS}
+    for k in _BLAS_THREAD_VARS:
+        os.environ.setdefault(k, "1")
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _figures(out: Path, problems: dict[str, Problem], methods: list[str], seeds: int) -> None:
+    from training.figures import convergence_figure, curvature_figure, paths_figure
+
+    fig_dir = out / "figures"
+    histories: dict[str, dict[str, tuple]] = {}
+    for name, problem in problems.items():
+        sols = {}
+        for m in methods:
+            path = solution_file(out, name, m, 0)
+            if path.is_file():
+                sols[m] = read_solution(path)
+        if not sols:
+            continue
+        stem = _file_stem(name)
+        paths_figure(problem.scenario, problem.waypoints, sols, fig_dir / f"{stem}__paths.png")
+        curvature_figure(name, sols, problem.cost_config.limits.kappa_max_per_m,
+                         fig_dir / f"{stem}__curvature.png")
+        searches = {}
+        for m in SEARCH_METHODS:
+            if m in methods:
+                runs = [solution_file(out, name, m, s) for s in range(seeds)]
+                runs_read = tuple(read_solution(p) for p in runs if p.is_file())
+                if runs_read:
+                    searches[m] = runs_read
+        if searches:
+            histories[name] = searches
+    if histories:
+        convergence_figure(histories, fig_dir / "convergence.png")
+
+
+def _write_text_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the comparison (the ``compare`` subcommand); returns the exit status."""
+    scenarios = resolve_scenarios(str(args.scenarios))
+    methods = resolve_methods(args.methods)
+    if not methods:
+        raise InputError("--methods: no method is available")
+    seeds = int(args.seeds)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out: {out} exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = out / "results.csv"
+
+    # Plan once here (planner errors surface before any work; workers never replan).
+    problems = {s.name: Problem.from_scenario(s) for s in scenarios}
+    rows = read_rows(csv_path)
+    tasks, pending = [], []
+    for s in scenarios:
+        for m in methods:
+            for seed in range(seeds):
+                path = solution_file(out, s.name, m, seed)
+                task = Task(s, problems[s.name].waypoints, m, seed, str(path))
+                tasks.append(task)
+                if not ((s.name, m, seed) in rows and path.is_file()):
+                    pending.append(task)
+    logger.info("compare: %d runs, %d already done, %d to do", len(tasks),
+                len(tasks) - len(pending), len(pending))
+    failures = _run_tasks(pending, rows, csv_path, int(args.workers), len(tasks))
+
+    wanted = {(t.scenario.name, t.method, t.seed) for t in tasks}
+    selected = [r for k, r in rows.items() if k in wanted]
+    text = format_markdown(selected, methods, [s.name for s in scenarios], seeds)
+    _write_text_atomic(out / "results.md", text)
+    if not args.no_figures:
+        _figures(out, problems, methods, seeds)
+    print(text, end="")
+    print(f"\nwrote {csv_path}, {out / 'results.md'} and {len(tasks) - len(failures)} solution "
+          f"files ({len(tasks) - len(pending)} reused) under {out}")
+    for msg in failures:
+        print(f"uav-spline compare: run failed: {msg}", file=sys.stderr)
+    return 1 if failures else 0
