@@ -76,7 +76,7 @@ def straightforward_cost(pb: Problem, knots: np.ndarray, c: np.ndarray) -> float
     m, b = cfg.clearance_margin_m, pb.scenario.buffer
     x = np.maximum(b + m - d, 0) / m
     lo, hi = pb.scenario.bounds_array.T
-    y = np.maximum(-np.minimum(X - lo, hi - X).min(axis=1), 0) / m
+    y = np.maximum(-np.minimum(X - lo, hi - X).min(axis=1), 0) / cfg.airspace_scale_m
     obstacle = ((x**2 + x**4 + y**2 + y**4) * ds).sum() / m
     return float(
         w.data * data

@@ -29,45 +29,34 @@ Rows:
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 import warnings
 
 import gymnasium as gym
 import numpy as np
-from scipy.interpolate import BSpline, make_lsq_spline
+from scipy.interpolate import make_lsq_spline
 
 import uav_spline_env  # noqa: F401 - registers the envs
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from cost_eval import straightforward_cost  # noqa: E402
 from uav_spline_env.envs.scenario_source import prepare
 from uav_spline_env.evaluation import evaluate
 from uav_spline_env.scenarios import paper_like
-from uav_spline_env.world import Box, Cylinder, Scenario
+from uav_spline_env.problem import Problem
 
 
 class StraightforwardStep:
-    """A plain env step: scipy fit + BSpline evaluation + per-obstacle distances + numpy J."""
+    """A plain env step: scipy ``make_lsq_spline`` fit + ``straightforward_cost`` (BSpline
+    evaluation, a Python loop over the obstacles, the term formulas written plainly)."""
 
-    def __init__(
-        self,
-        scenario: Scenario,
-        waypoints: np.ndarray,
-        params: np.ndarray,
-        knots: np.ndarray,
-        cfg,
-        min_gap: float,
-        n_samples: int,
-    ) -> None:
-        self.scenario = scenario
-        self.wp = waypoints
-        self.params = params
+    def __init__(self, problem: Problem, knots: np.ndarray) -> None:
+        self.problem = problem
         self.t0 = knots.copy()
         self.t = knots.copy()
-        self.cfg = cfg
-        self.min_gap = min_gap
-        self.u = np.linspace(0.0, 1.0, n_samples)
-        self.w = np.full(n_samples, 1.0 / (n_samples - 1))
-        self.w[[0, -1]] *= 0.5
-        self.raw_len = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum())
-        self.j0 = None
+        self.min_gap = problem.min_gap
         self.j0 = self.cost(*self.fit(self.t))
 
     def reset(self) -> None:
@@ -75,62 +64,11 @@ class StraightforwardStep:
 
     def fit(self, interior: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         full = np.r_[np.zeros(4), interior, np.ones(4)]
-        spl = make_lsq_spline(self.params, self.wp, full, k=3)
+        spl = make_lsq_spline(self.problem.params, self.problem.waypoints, full, k=3)
         return full, spl.c
 
-    def distances(self, pts: np.ndarray) -> np.ndarray:
-        d = np.full(len(pts), np.inf)
-        for o in self.scenario.obstacles:
-            if isinstance(o, Cylinder):
-                dr = np.hypot(pts[:, 0] - o.center[0], pts[:, 1] - o.center[1]) - o.radius
-                zc, hz = 0.5 * (o.z[0] + o.z[1]), 0.5 * (o.z[1] - o.z[0])
-                dz = np.abs(pts[:, 2] - zc) - hz
-                di = np.hypot(np.maximum(dr, 0), np.maximum(dz, 0)) + np.minimum(
-                    np.maximum(dr, dz), 0
-                )
-            elif isinstance(o, Box):
-                c = 0.5 * (np.asarray(o.min) + np.asarray(o.max))
-                h = 0.5 * (np.asarray(o.max) - np.asarray(o.min))
-                qv = np.abs(pts - c) - h
-                di = np.linalg.norm(np.maximum(qv, 0), axis=1) + np.minimum(qv.max(axis=1), 0)
-            d = np.minimum(d, di)
-        return d
-
     def cost(self, full: np.ndarray, c: np.ndarray) -> float:
-        cfg, lim, w = self.cfg, self.cfg.limits, self.cfg.weights
-        spl = BSpline(full, c, 3)
-        X, V, A = spl(self.u), spl(self.u, 1), spl(self.u, 2)
-        Xw = spl(self.params)
-        sp = np.linalg.norm(V, axis=1)
-        ds = self.w * sp
-        L = ds.sum()
-        kappa = np.linalg.norm(np.cross(V, A), axis=1) / np.maximum(sp, 1e-9) ** 3
-        T = L / lim.v_cruise_mps
-        vel, acc = sp / T, np.linalg.norm(A, axis=1) / T**2
-        data = ((Xw - self.wp) ** 2).sum(axis=1).mean() / cfg.data_scale_m**2
-        curv = (kappa**2 * ds).sum() / (cfg.curvature_scale_per_m**2 * self.raw_len)
-        viol = (
-            np.maximum(vel / lim.v_max_mps - 1, 0) ** 2
-            + np.maximum(acc / lim.a_max_mps2 - 1, 0) ** 2
-            + np.maximum(kappa / lim.kappa_max_per_m - 1, 0) ** 2
-        )
-        dyn = (viol * ds).sum() / L
-        length = L / self.raw_len
-        h = np.maximum(np.diff(full[3:-3]), 1e-12)
-        knots = (np.log(h / h.mean()) ** 2).mean()
-        m, b = cfg.clearance_margin_m, self.scenario.buffer
-        x = np.maximum(b + m - self.distances(X), 0) / m
-        bd = np.asarray(self.scenario.bounds, dtype=float)
-        y = np.maximum(-np.minimum(X - bd[:, 0], bd[:, 1] - X).min(axis=1), 0) / m
-        obst = ((x**2 + x**4 + y**2 + y**4) * ds).sum() / m
-        return float(
-            w.data * data
-            + w.curvature * curv
-            + w.dynamics * dyn
-            + w.length * length
-            + w.knots * knots
-            + w.obstacle * obst
-        )
+        return straightforward_cost(self.problem, full, c)
 
     def step(self, action: np.ndarray, frac: float = 0.5) -> float:
         a = np.clip(np.asarray(action, dtype=float), -1, 1)
@@ -193,9 +131,7 @@ def main() -> None:
     q = p.n_interior
     acts = rng.uniform(-1, 1, (args.steps, q)).astype(np.float32)
 
-    ref = StraightforwardStep(
-        sc, p.waypoints, p.params, entry.chord_knots, p.cost_config, p.min_gap, len(p.sample_params)
-    )
+    ref = StraightforwardStep(p, entry.chord_knots)
     # Check the reference cost on the env's own (pinned) splines.
     env = gym.make("uav_spline_env:UavSpline-v0", scenarios=[sc], info_metrics="never")
     env.reset(seed=0)

@@ -122,8 +122,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     from uav_spline_env.io import ScenarioError
     from uav_spline_env.planner import PlanningError
 
+    from threadpoolctl import threadpool_limits
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    # The arrays here are small: threaded BLAS only adds contention (L-BFGS-B was seen 100x
+    # slower with it on a loaded machine); parallelism comes from worker processes instead.
+    threadpool_limits(1)
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",

@@ -337,7 +337,7 @@ def repair_knots(interior: np.ndarray, min_gap: float) -> np.ndarray:
     -------
     ndarray, shape (..., q)
         Strictly increasing knots with every gap (including to 0 and 1) >= ``min_gap``.
-        Already-valid vectors are returned unchanged.
+        Already-valid vectors come back unchanged up to rounding (~1e-16).
     """
     x = np.sort(np.asarray(interior, dtype=float), axis=-1)
     q = x.shape[-1]

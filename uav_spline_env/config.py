@@ -66,6 +66,9 @@ class CostConfig:
         Curvature ``kappa_ref`` in the curvature term ``int kappa^2 ds / (kappa_ref^2 L_raw)``.
     clearance_margin_m : float
         Width of the clearance band beyond the buffer where the obstacle penalty starts, m.
+    airspace_scale_m : float
+        Depth outside the airspace that costs like one margin inside an obstacle's band, m
+        (small: leaving the airspace is steeply penalised).
     """
 
     weights: CostWeights = field(default_factory=CostWeights)
@@ -74,6 +77,7 @@ class CostConfig:
     data_scale_m: float = 10.0
     curvature_scale_per_m: float = 0.003
     clearance_margin_m: float = 10.0
+    airspace_scale_m: float = 1.0
 
 
 @dataclass(frozen=True)

@@ -22,8 +22,9 @@ the raw polyline:
   penalises clusters and holes alike).
 * ``obstacle``  ``int (x^2 + x^4) ds / m + int (y^2 + y^4) ds / m`` with
   ``x = relu(b + m - d) / m`` (``d`` the exact clearance, ``b`` the buffer, ``m`` the margin)
-  and ``y = relu(-d_bounds) / m`` (distance outside the airspace): zero beyond ``b + m``,
-  quadratic in the margin band and quartic (steep) once inside the buffer.
+  and ``y = relu(-d_bounds) / a`` (distance outside the airspace, ``a = airspace_scale_m``,
+  1 m): zero beyond ``b + m``, quadratic in the margin band and quartic (steep) once inside
+  the buffer; steep at once outside the airspace.
 
 A degree-1 spline (the raw polyline) has no second derivative: its curvature is the discrete
 Menger curvature at the vertices, each vertex standing for half of its two segments, flown at
@@ -131,10 +132,12 @@ def _terms_from_samples(
     clearance = problem.band.distance(points)
     # Clearance band and airspace: penetration depths in margins, stacked.
     depth = np.stack(
-        [problem.scenario.buffer + m - clearance, -problem.scenario.bounds_distance(points)]
+        [
+            (problem.scenario.buffer + m - clearance) * (1.0 / m),
+            problem.scenario.bounds_distance(points) * (-1.0 / cfg.airspace_scale_m),
+        ]
     )
     np.maximum(depth, 0.0, out=depth)
-    depth *= 1.0 / m
     d2 = depth * depth
     pen = np.einsum("k...,k...->...", d2, 1.0 + d2)
     table = np.stack(
@@ -305,7 +308,8 @@ def cost_and_gradient(
         ).sum()
     )
     # obstacle and airspace
-    d, grad_d = problem.scenario.field.signed_distance_and_gradient(X)
+    # Exact within buffer + margin, the only place the penalty (and its gradient) is non-zero.
+    d, grad_d = problem.band.distance_and_gradient(X)
     x = np.maximum(b + m - d, 0.0) / m
     lo, hi = problem.scenario.bounds_array.T
     gap = np.concatenate([X - lo, hi - X], axis=1)  # (S, 6)
@@ -313,11 +317,12 @@ def cost_and_gradient(
     db = gap[np.arange(len(X)), j]
     grad_db = np.zeros_like(X)
     grad_db[np.arange(len(X)), j % 3] = np.where(j < 3, 1.0, -1.0)
-    y = np.maximum(-db, 0.0) / m
+    a = cfg.airspace_scale_m
+    y = np.maximum(-db, 0.0) / a
     pen = _penalty(x) + _penalty(y)
     obstacle = (pen * ds).sum() / m
     dpen_x = (2.0 * x + 4.0 * x**3) * (-1.0 / m)  # d pen / d d
-    dpen_y = (2.0 * y + 4.0 * y**3) * (-1.0 / m)  # d pen / d db
+    dpen_y = (2.0 * y + 4.0 * y**3) * (-1.0 / a)  # d pen / d db
     wo = w.obstacle
     gX += wo * (ds / m)[:, None] * (dpen_x[:, None] * grad_d + dpen_y[:, None] * grad_db)
     gV += wo * (ws * pen / m)[:, None] * unit_V

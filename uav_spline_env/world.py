@@ -327,22 +327,69 @@ class ClearanceBand:
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Banded least signed distance, shape ``points.shape[:-1]`` (see class notes)."""
-        p = np.asarray(points, dtype=float)
-        shape = p.shape[:-1]
-        x, y, z = (np.ascontiguousarray(p[..., i]).ravel() for i in range(3))
-        nx, ny = self.shape
-        # Clamp in float before the cast (np.clip is slow on small arrays).
-        fx = np.minimum(np.maximum((x - self.origin[0]) * (1.0 / self.cell), 0.0), nx - 1)
-        fy = np.minimum(np.maximum((y - self.origin[1]) * (1.0 / self.cell), 0.0), ny - 1)
-        cell = fx.astype(np.intp) * ny + fy.astype(np.intp)
-        # Only the (point, candidate) pairs that exist are computed: most cells are empty.
+        (x, y, z), shape, (pt, j, has, seg) = _band_pairs(self, points)
         best = np.full(x.shape, np.inf)
-        pt, j, has, seg = _pairs(cell, self.start, self.index)
+        # Only the (point, candidate) pairs that exist are computed: most cells are empty.
         if len(pt):
             cx, cy, hx, hy, r, cz, hz = np.take(self.params, j, axis=1)
             d = _extruded_distance(x[pt], y[pt], z[pt], cx, cy, hx, hy, r, cz, hz)
             best[has] = np.minimum.reduceat(d, seg)
         return best.reshape(shape)
+
+    def distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`distance` and its gradient with respect to the points.
+
+        Returns
+        -------
+        d : ndarray, shape ``points.shape[:-1]``
+        grad : ndarray, shape ``points.shape``
+            The nearest candidate's distance gradient (unit length almost everywhere); zero
+            where there is no candidate. Exact wherever ``d < reach``, like ``d``.
+        """
+        (x, y, z), shape, (pt, j, has, seg) = _band_pairs(self, points)
+        best = np.full(x.shape, np.inf)
+        grad = np.zeros((len(x), 3))
+        if len(pt):
+            cx, cy, hx, hy, r, cz, hz = np.take(self.params, j, axis=1)
+            d, gx, gy, gz = _extruded_distance_and_gradient(
+                x[pt], y[pt], z[pt], cx, cy, hx, hy, r, cz, hz
+            )
+            dmin = np.minimum.reduceat(d, seg)
+            best[has] = dmin
+            # The first pair of each point that attains its minimum.
+            counts = np.diff(np.r_[seg, len(d)])
+            hit = np.flatnonzero(d == np.repeat(dmin, counts))
+            first = hit[np.unique(pt[hit], return_index=True)[1]]
+            grad[pt[first]] = np.stack([gx[first], gy[first], gz[first]], axis=1)
+        return best.reshape(shape), grad.reshape(shape + (3,))
+
+
+def _extruded_distance_and_gradient(x, y, z, cx, cy, hx, hy, r, cz, hz):
+    """:func:`_extruded_distance` and its gradient ``(gx, gy, gz)`` (one subgradient at kinks)."""
+    dx, dy, dz = x - cx, y - cy, z - cz
+    sx, sy, sz = (np.where(v >= 0.0, 1.0, -1.0) for v in (dx, dy, dz))
+    qx, qy = np.abs(dx) - hx, np.abs(dy) - hy
+    ex, ey = np.maximum(qx, 0.0), np.maximum(qy, 0.0)
+    n2 = np.hypot(ex, ey)
+    out2 = n2 > 0.0
+    inv2 = 1.0 / np.where(out2, n2, 1.0)
+    along_x = qx >= qy
+    # Gradient of the 2D (rounded rectangle) distance: outward from the core, or toward the
+    # nearest side when inside it.
+    g2x = np.where(out2, ex * sx * inv2, np.where(along_x, sx, 0.0))
+    g2y = np.where(out2, ey * sy * inv2, np.where(along_x, 0.0, sy))
+    d2 = n2 + np.minimum(np.maximum(qx, qy), 0.0) - r
+    qz = np.abs(dz) - hz
+    e2, ez = np.maximum(d2, 0.0), np.maximum(qz, 0.0)
+    n = np.hypot(e2, ez)
+    out = n > 0.0
+    inv = 1.0 / np.where(out, n, 1.0)
+    side = d2 >= qz
+    gx = np.where(out, e2 * inv, np.where(side, 1.0, 0.0)) * g2x
+    gy = np.where(out, e2 * inv, np.where(side, 1.0, 0.0)) * g2y
+    gz = np.where(out, ez * inv, np.where(side, 0.0, 1.0)) * sz
+    d = n + np.minimum(np.maximum(d2, qz), 0.0)
+    return d, gx, gy, gz
 
 
 def _extruded_distance(x, y, z, cx, cy, hx, hy, r, cz, hz) -> np.ndarray:
@@ -354,6 +401,17 @@ def _extruded_distance(x, y, z, cx, cy, hx, hy, r, cz, hz) -> np.ndarray:
     )
     qz = np.abs(z - cz) - hz
     return np.hypot(np.maximum(d2, 0.0), np.maximum(qz, 0.0)) + np.minimum(np.maximum(d2, qz), 0.0)
+
+
+def _band_pairs(band: ClearanceBand, points: np.ndarray):
+    """Flattened coordinates, output shape and (point, candidate) pairs of ``points``."""
+    p = np.asarray(points, dtype=float)
+    x, y, z = (np.ascontiguousarray(p[..., i]).ravel() for i in range(3))
+    nx, ny = band.shape
+    fx = np.minimum(np.maximum((x - band.origin[0]) * (1.0 / band.cell), 0.0), nx - 1)
+    fy = np.minimum(np.maximum((y - band.origin[1]) * (1.0 / band.cell), 0.0), ny - 1)
+    cell = fx.astype(np.intp) * ny + fy.astype(np.intp)
+    return (x, y, z), p.shape[:-1], _pairs(cell, band.start, band.index)
 
 
 def _compressed(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -29,9 +29,15 @@ def test_tiny_train_then_resume_continues(tmp_path: Path):
     from stable_baselines3 import PPO
 
     out = tmp_path / "run"
+    # The project's hyperparameters with a small rollout, so 512 steps are two updates.
+    hp = yaml.safe_load((HYPERPARAMS_DIR / "ppo.yml").read_text())
+    hp["UavSplinePlace-v0"].update(n_steps=256, batch_size=64, n_epochs=2,
+                                   env_kwargs={"bank_size": 4})
+    conf = tmp_path / "ppo.yml"
+    conf.write_text(yaml.safe_dump(hp))
     common = ["train", "--algo", "ppo", "--env", "UavSplinePlace-v0", "--n-envs", "1",
               "--out", str(out), "--no-progress", "--eval-freq", "256", "--eval-episodes", "2",
-              "--checkpoint-freq", "256"]
+              "--checkpoint-freq", "256", "--hyperparams", str(conf)]
     assert main([*common, "--timesteps", "512"]) == 0
     first = PPO.load(out / "model.zip")
     assert first.num_timesteps == 512

@@ -32,6 +32,19 @@ def test_gradient_matches_finite_differences(fixture, request):
     J, g = cost_and_gradient(pb, knots, c, mats)
     assert J == pytest.approx(pb.cost(knots, c).total[0], rel=1e-10)
     rng = np.random.default_rng(1)
+    _check_directions(pb, knots, c, mats, g, rng)
+    # A curve pushed out of the airspace near the start exercises the airspace penalty.
+    out = c.copy()
+    out[1] -= [60.0, 60.0, 0.0]
+    assert pb.scenario.bounds_distance(pb.spline_from_knots(pb.chord_knots())(
+        np.linspace(0, 0.05, 50))).min() > -1e-9
+    J_out, g_out = cost_and_gradient(pb, knots, out, mats)
+    assert J_out == pytest.approx(pb.cost(knots, out).total[0], rel=1e-10)
+    assert J_out > J
+    _check_directions(pb, knots, out, mats, g_out, rng)
+
+
+def _check_directions(pb, knots, c, mats, g, rng):
     for _ in range(5):
         direction = rng.normal(size=c.shape)
         eps = 1e-4

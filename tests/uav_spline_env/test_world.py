@@ -126,6 +126,10 @@ def test_band_is_exact_inside_reach(seed):
     near = exact < 15.0
     np.testing.assert_allclose(banded[near], exact[near], atol=1e-9)
     assert np.all(banded[~near] >= 15.0 - 1e-9)
+    d_b, g_b = band.distance_and_gradient(p)
+    np.testing.assert_array_equal(d_b, banded)
+    _, g_exact = f.signed_distance_and_gradient(p)
+    np.testing.assert_allclose(g_b[near], g_exact[near], atol=1e-9)
     # A handful of points (the single-spline case) gives the same answers.
     few = band.distance(p[:40])
     np.testing.assert_allclose(few[near[:40]], exact[:40][near[:40]], atol=1e-9)
