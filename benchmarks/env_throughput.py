@@ -31,8 +31,8 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -42,10 +42,11 @@ import uav_spline_env  # noqa: F401 - registers the envs
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from cost_eval import straightforward_cost  # noqa: E402
+
 from uav_spline_env.envs.scenario_source import prepare
 from uav_spline_env.evaluation import evaluate
-from uav_spline_env.scenarios import paper_like
 from uav_spline_env.problem import Problem
+from uav_spline_env.scenarios import paper_like
 
 
 class StraightforwardStep:
@@ -221,16 +222,14 @@ def main() -> None:
 
         return 1e6 * _best(run, args.repeats) / len(visited)
 
+    sampled = p.cost(visited[0].knots, visited[0].control_points, samples=True)
     parts = {
         "problem.repair": per_call(lambda k, s: p.repair(k)),
         "problem.fit": per_call(lambda k, s: p.fit(k)),
         "problem.cost (with samples)": per_call(
             lambda k, s: p.cost(s.knots, s.control_points, samples=True)
         ),
-        "observation spline features": per_call(
-            lambda k, s, r=p.cost(visited[0].knots, visited[0].control_points, samples=True):
-            entry.featurizer(r)
-        ),
+        "observation spline features": per_call(lambda k, s: entry.featurizer(sampled)),
     }
     t_eval = _best(lambda: _timed(lambda: evaluate(p, visited[-1])), args.repeats)
 

@@ -119,10 +119,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from threadpoolctl import threadpool_limits
+
     from uav_spline_env.io import ScenarioError
     from uav_spline_env.planner import PlanningError
-
-    from threadpoolctl import threadpool_limits
 
     parser = build_parser()
     args = parser.parse_args(argv)

@@ -173,10 +173,9 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     and returns; ``resume=True`` continues from the newest checkpoint with its timestep count,
     learning-rate schedule position and statistics.
     """
+    import torch
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
     from stable_baselines3.common.vec_env import VecNormalize
-
-    import torch
 
     algo_cls = _algo_class(cfg.algo)
     hp = load_hyperparams(cfg.algo, cfg.env_id, cfg.hyperparams)
