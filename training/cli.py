@@ -67,7 +67,8 @@ def _scenario(args: argparse.Namespace) -> int:
     return 0
 
 
-def _positive_int(text: str) -> int:
+def positive_int(text: str) -> int:
+    """argparse type: a positive integer."""
     try:
         value = int(text)
     except ValueError:
@@ -91,7 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True, help="solution JSON to write")
     p.add_argument(
-        "--n-control", type=_positive_int, default=14, help="control points (default 14)"
+        "--n-control", type=positive_int, default=14, help="control points (default 14)"
     )
     p.add_argument(
         "--preset", default="default", help="cost preset: default, surveillance, search_and_rescue"

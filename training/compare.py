@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.registry import SolverUnavailable, available_methods, make_solver
+from training.cli import positive_int
 from training.errors import InputError
 from training.report import format_markdown, read_rows, row_from_solution, row_key, write_rows
 from uav_spline_env.io import load_scenario
@@ -84,16 +85,6 @@ def solve_task(task: Task) -> dict[str, object]:
     return row_from_solution(solution)
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be positive, got {value}")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``compare`` options to a (sub)parser."""
     parser.add_argument("--scenarios", default="default",
@@ -101,11 +92,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"({', '.join(sorted(SUITES))}; default: default)")
     parser.add_argument("--methods", default=None,
                         help="comma-separated method names (default: every available method)")
-    parser.add_argument("--seeds", type=_positive_int, default=1,
+    parser.add_argument("--seeds", type=positive_int, default=1,
                         help="number of seeds, run as 0 .. N-1 (default 1)")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
                         help=f"output folder (default {DEFAULT_OUT})")
-    parser.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
+    parser.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1,
                         help="worker processes (default: the machine's cores)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
 

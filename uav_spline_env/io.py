@@ -272,7 +272,8 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
     return scenario
 
 
-def _obstacle_to_dict(o: Obstacle) -> dict:
+def obstacle_to_dict(o: Obstacle) -> dict:
+    """One obstacle as its JSON mapping (the file format)."""
     if isinstance(o, Cylinder):
         return {
             "type": "cylinder",
@@ -303,7 +304,7 @@ def scenario_to_dict(s: Scenario) -> dict:
         "start": [float(v) for v in s.start],
         "goal": [float(v) for v in s.goal],
         "buffer": float(s.buffer),
-        "obstacles": [_obstacle_to_dict(o) for o in s.obstacles],
+        "obstacles": [obstacle_to_dict(o) for o in s.obstacles],
     }
     if s.waypoints is not None:
         out["waypoints"] = [[float(v) for v in p] for p in s.waypoints]

@@ -55,7 +55,8 @@ from pathlib import Path
 import numpy as np
 import scipy.ndimage
 
-from uav_spline_env.world import Box, Cylinder, Obstacle, ObstacleField, Scenario
+from uav_spline_env.io import obstacle_to_dict
+from uav_spline_env.world import Cylinder, Obstacle, ObstacleField, Scenario
 
 __all__ = [
     "PlannerConfig",
@@ -230,7 +231,7 @@ def cache_key(scenario: Scenario, config: PlannerConfig) -> str:
         "start": [float(v) for v in scenario.start],
         "goal": [float(v) for v in scenario.goal],
         "buffer": float(scenario.buffer),
-        "obstacles": [_obstacle_dict(o) for o in scenario.obstacles],
+        "obstacles": [obstacle_to_dict(o) for o in scenario.obstacles],
         "config": knobs,
     }
     text = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=True)
@@ -255,19 +256,6 @@ def clear_memory_cache() -> None:
 # --------------------------------------------------------------------------------------------
 # Caching helpers
 # --------------------------------------------------------------------------------------------
-
-
-def _obstacle_dict(o: Obstacle) -> dict:
-    if isinstance(o, Cylinder):
-        return {
-            "type": "cylinder",
-            "center": [float(v) for v in o.center],
-            "radius": float(o.radius),
-            "z": [float(v) for v in o.z],
-        }
-    if isinstance(o, Box):
-        return {"type": "box", "min": [float(v) for v in o.min], "max": [float(v) for v in o.max]}
-    raise TypeError(f"unknown obstacle type {type(o).__name__}")
 
 
 def _usable_cache_dir(config: PlannerConfig) -> Path | None:

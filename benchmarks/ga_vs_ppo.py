@@ -1,0 +1,88 @@
+"""GA versus learned knot policies, on the test split, paper5 and (for the gap) the train split.
+
+For each scenario set, every method is run on the same problems and compared with ``ga``:
+the median of J(method) / J(ga), the median of time(ga) / time(method), the collision-free
+rate and the mean J. The train-versus-test gap of the policy is the difference of its median
+J ratio on the two splits. Also draws the training curve of the shipped policy
+(``agents/policies/ppo_place/evaluations.npz``) to ``--figure``.
+
+Run: ``python benchmarks/ga_vs_ppo.py [--n-test 16] [--n-train 8] [--figure FILE.png]``
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from agents.learned import DEFAULT_POLICY_DIR
+from agents.registry import make_solver
+from uav_spline_env.problem import Problem
+from uav_spline_env.scenarios import bank, suite
+
+METHODS = ("ga", "ga+refine", "ppo", "ppo+refine", "ppo+ga", "chord")
+
+
+def run_set(name: str, scenarios, solvers) -> dict[str, dict[str, np.ndarray]]:
+    out: dict[str, dict[str, list]] = {m: {"J": [], "t": [], "free": []} for m in solvers}
+    for sc in scenarios:
+        problem = Problem.from_scenario(sc)
+        for m, solver in solvers.items():
+            sol = solver.solve(problem, seed=0)
+            out[m]["J"].append(sol.evaluation.total)
+            out[m]["t"].append(sol.compute_time_s)
+            out[m]["free"].append(sol.evaluation.metrics.collision_free)
+    res = {m: {k: np.asarray(v, dtype=float) for k, v in d.items()} for m, d in out.items()}
+    ga = res["ga"]
+    print(f"\n{name} ({len(scenarios)} scenarios)")
+    print(f"{'method':12s} {'median J/J_ga':>14s} {'median t_ga/t':>14s} {'collision-free':>15s} "
+          f"{'mean J':>9s} {'mean time s':>12s}")
+    for m, d in res.items():
+        print(f"{m:12s} {np.median(d['J'] / ga['J']):14.3f} {np.median(ga['t'] / d['t']):14.1f} "
+              f"{d['free'].mean():15.2f} {d['J'].mean():9.2f} {d['t'].mean():12.4f}")
+    return res
+
+
+def training_curve(figure: Path) -> None:
+    data = np.load(DEFAULT_POLICY_DIR / "evaluations.npz")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(5, 3), dpi=120)
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    r = data["results"]
+    ax.plot(data["timesteps"], r.mean(axis=1), marker="o")
+    ax.fill_between(data["timesteps"], np.percentile(r, 25, axis=1),
+                    np.percentile(r, 75, axis=1), alpha=0.3)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("log(J_chord / J) on the test split")
+    ax.set_title("PPO on UavSplinePlace-v0 (mean, IQR)", fontsize=9)
+    fig.tight_layout()
+    figure.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(figure)
+    print(f"training curve: {figure}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n-test", type=int, default=16)
+    ap.add_argument("--n-train", type=int, default=8)
+    ap.add_argument("--figure", type=Path, default=Path("docs/training_curve.png"))
+    args = ap.parse_args()
+    threadpool_limits(1)
+    solvers = {m: make_solver(m) for m in METHODS}
+    test = run_set("test split", bank("test", args.n_test), solvers)
+    run_set("paper5", suite("paper5"), solvers)
+    train = run_set("train split", bank("train", args.n_train), solvers)
+    gap = np.median(test["ppo"]["J"] / test["ga"]["J"]) - np.median(
+        train["ppo"]["J"] / train["ga"]["J"])
+    print(f"\nppo train-vs-test gap (median J/J_ga, test - train): {gap:+.3f}")
+    if (DEFAULT_POLICY_DIR / "evaluations.npz").exists():
+        training_curve(args.figure)
+
+
+if __name__ == "__main__":
+    main()
