@@ -25,12 +25,17 @@ class UavLimits:
         Acceleration limit, m/s^2.
     kappa_max_per_m : float
         Curvature limit, 1/m (inverse of the tightest turn radius, 20 m).
+    v_min_mps : float
+        Slowest speed the timing ``t = u T`` may ask for, m/s: a curve whose parametric speed
+        nearly stalls hides a near-cusp (a hook of huge curvature on a few centimetres)
+        between the cost's samples.
     """
 
     v_cruise_mps: float = 10.0
     v_max_mps: float = 15.0
     a_max_mps2: float = 5.0
     kappa_max_per_m: float = 0.05
+    v_min_mps: float = 2.0
 
 
 @dataclass(frozen=True)

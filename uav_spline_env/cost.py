@@ -15,7 +15,8 @@ the raw polyline:
 * ``curvature`` ``int kappa^2 ds / (kappa_ref^2 L_raw)`` with
   ``kappa = |C' x C''| / |C'|^3``.
 * ``dynamics``  ``(1/L) int [relu(v/v_max - 1)^2 + relu(a/a_max - 1)^2
-  + relu(kappa/kappa_max - 1)^2] ds``: the curve flown with ``t = u T``, ``T = L / v_cruise``,
+  + relu(kappa/kappa_max - 1)^2 + relu(1 - v/v_min)^2] ds``: the curve flown with
+  ``t = u T``, ``T = L / v_cruise``,
   so ``v = |C'| / T`` and ``a = |C''| / T^2``.
 * ``length``    ``L / L_raw``.
 * ``knots``     ``mean_j log(h_j / mean h)^2`` over the knot spans ``h_j`` (0 for uniform knots;
@@ -125,8 +126,8 @@ def _terms_from_samples(
     L = ds.sum(axis=-1)
     dev = at_waypoints - problem.waypoints
     sq_dev = np.einsum("...i,...i->...", dev, dev)
-    # Dynamics: speed, acceleration and curvature ratios to their limits, stacked.
-    ratio = np.stack([vel, acc, kappa]) * problem.limit_scale - 1.0
+    # Dynamics: speed, acceleration and curvature against their limits, stacked.
+    ratio = np.stack([vel, acc, kappa, vel]) * problem.limit_scale + problem.limit_offset
     np.maximum(ratio, 0.0, out=ratio)
     viol = np.einsum("k...,k...->...", ratio, ratio)
     clearance = problem.band.distance(points)
@@ -155,8 +156,12 @@ def _terms_from_samples(
     terms = {name: table[..., i] for i, name in enumerate(TERMS)}
     extra = None
     if samples:
-        extra = {"points": points, "kappa": kappa, "clearance": clearance,
-                 "residual": np.sqrt(sq_dev)}
+        extra = {
+            "points": points,
+            "kappa": kappa,
+            "clearance": clearance,
+            "residual": np.sqrt(sq_dev),
+        }
     return CostResult(total=total, terms=terms, samples=extra)
 
 
@@ -203,8 +208,16 @@ def cost(
     inv_T = problem.cost_config.limits.v_cruise_mps / ds.sum(axis=-1, keepdims=True)
     kappa = np.sqrt(np.maximum(VV * AA - VA * VA, 0.0)) / np.maximum(VV * sp, 1e-27)
     return _terms_from_samples(
-        problem, X, ds, kappa, sp * inv_T, np.sqrt(AA) * (inv_T * inv_T), at_wp, knots,
-        degree, samples,
+        problem,
+        X,
+        ds,
+        kappa,
+        sp * inv_T,
+        np.sqrt(AA) * (inv_T * inv_T),
+        at_wp,
+        knots,
+        degree,
+        samples,
     )
 
 
@@ -292,21 +305,21 @@ def cost_and_gradient(
     r1 = np.maximum(vel / lim.v_max_mps - 1.0, 0.0)
     r2 = np.maximum(acc / lim.a_max_mps2 - 1.0, 0.0)
     r3 = np.maximum(kappa / lim.kappa_max_per_m - 1.0, 0.0)
-    f = r1 * r1 + r2 * r2 + r3 * r3
+    r4 = np.maximum(1.0 - vel / lim.v_min_mps, 0.0)
+    f = r1 * r1 + r2 * r2 + r3 * r3 + r4 * r4
     e = ds / L
     dynamics = (e * f).sum()
     wd = w.dynamics
-    gV += wd * ((ws * f / L) + e * 2.0 * r1 * vc / (L * lim.v_max_mps))[:, None] * unit_V
+    dvel = 2.0 * r1 / lim.v_max_mps - 2.0 * r4 / lim.v_min_mps  # d f / d vel
+    gV += wd * ((ws * f / L) + e * dvel * vc / L)[:, None] * unit_V
     gV += wd * (e * 2.0 * r3 / lim.kappa_max_per_m)[:, None] * dk_dV
     gA += wd * (e * 2.0 * r2 * vc * vc / (L * L * lim.a_max_mps2) / an)[:, None] * A
     gA += wd * (e * 2.0 * r3 / lim.kappa_max_per_m)[:, None] * dk_dA
     gL += wd * (
         -dynamics / L
-        + (
-            e
-            * (2.0 * r1 * (-vel / L) / lim.v_max_mps + 2.0 * r2 * (-2.0 * acc / L) / lim.a_max_mps2)
-        ).sum()
+        + (e * (dvel * (-vel / L) + 2.0 * r2 * (-2.0 * acc / L) / lim.a_max_mps2)).sum()
     )
+
     # obstacle and airspace
     # Exact within buffer + margin, the only place the penalty (and its gradient) is non-zero.
     d, grad_d = problem.band.distance_and_gradient(X)

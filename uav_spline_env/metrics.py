@@ -1,11 +1,11 @@
 """The paper's metrics plus safety, measured on a dense sampling of the curve.
 
 Definitions (DESIGN.md): path length ``L`` (sum of segment lengths of the densely sampled
-curve), max curvature (``|C' x C''| / |C'|^3`` on the samples; Menger curvature at the vertices
-of a polyline), straightness ratio ``L / |goal - start|``, min clearance (least exact signed
-distance to any obstacle, refined between samples with a bounded scalar search),
-``collision_free = min_clearance >= buffer``, and max speed / acceleration when the curve is flown
-with ``t = u T``, ``T = L / v_cruise``.
+curve); max curvature (``|C' x C''| / |C'|^3`` on the samples, its highest local maxima
+refined by a local zoom; Menger curvature at the vertices of a polyline); straightness ratio
+``L / |goal - start|``; min clearance (least exact signed distance to any obstacle, its lowest
+local minima refined by the same zoom); ``collision_free = min_clearance >= buffer``; and max
+speed / acceleration when the curve is flown with ``t = u T``, ``T = L / v_cruise``.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ __all__ = ["METRIC_SAMPLES", "Metrics", "compute_metrics"]
 #: grid changes max curvature by well under 1 % for the splines of this project.
 METRIC_SAMPLES = 8193
 
-#: Sample minima of the clearance refined by a local zoom.
+#: Sampled extremes (clearance minima, curvature maxima) refined by a local zoom.
 _REFINED_MINIMA = 8
 
 #: Band beyond the buffer where the samples' clearance is taken from the scenario's
@@ -81,9 +81,10 @@ def compute_metrics(scenario: Scenario, spline: Spline, limits: UavLimits) -> Me
         max_accel = float(limits.v_cruise_mps**2 * max_kappa)
     else:
         sp = np.linalg.norm(V, axis=1)
-        cross = np.linalg.norm(np.cross(V, A), axis=1)
-        kappa = np.divide(cross, sp**3, out=np.zeros_like(sp), where=sp > 1e-9)
-        max_kappa = float(kappa.max())
+        bs = spline.to_scipy()
+        # Refined like the clearance: a near-stall of the parametrisation can hide a sharp
+        # hook between samples.
+        max_kappa = -_refined_min(lambda t: -_kappa(bs(t, 1), bs(t, 2)), u, -_kappa(V, A))
         max_speed = float(sp.max() / T)
         max_accel = float(np.linalg.norm(A, axis=1).max() / T**2)
     clearance = _min_clearance(scenario, spline, u, X)
@@ -100,13 +101,43 @@ def compute_metrics(scenario: Scenario, spline: Spline, limits: UavLimits) -> Me
     )
 
 
+def _kappa(V: np.ndarray, A: np.ndarray) -> np.ndarray:
+    sp = np.linalg.norm(V, axis=-1)
+    cross = np.linalg.norm(np.cross(V, A), axis=-1)
+    return np.divide(cross, sp**3, out=np.zeros_like(sp), where=sp > 1e-12)
+
+
+def _refined_min(fn, u: np.ndarray, values: np.ndarray) -> float:
+    """Least value of ``fn`` along ``u``: the lowest sampled local minima, zoomed in on.
+
+    Each of the :data:`_REFINED_MINIMA` lowest local minima of the samples ``values`` (ends
+    included) is bracketed by its neighbours, and the brackets are narrowed eightfold six
+    times on 17-point grids, vectorised over the brackets (to about 1e-8 in ``u``).
+    """
+    best = float(values.min())
+    left = np.r_[np.inf, values[:-1]]
+    right = np.r_[values[1:], np.inf]
+    cand = np.nonzero((values <= left) & (values <= right))[0]
+    cand = cand[np.argsort(values[cand], kind="stable")][:_REFINED_MINIMA]
+    lo = u[np.maximum(cand - 1, 0)]
+    hi = u[np.minimum(cand + 1, len(u) - 1)]
+    grid = np.linspace(0.0, 1.0, 17)
+    rows = np.arange(len(cand))
+    for _ in range(6):
+        t = lo[:, None] + (hi - lo)[:, None] * grid
+        vals = fn(t.ravel()).reshape(t.shape)
+        best = min(best, float(vals.min()))
+        step = (hi - lo) / 16
+        centre = t[rows, vals.argmin(axis=1)]
+        lo, hi = np.maximum(centre - step, lo), np.minimum(centre + step, hi)
+    return best
+
+
 def _min_clearance(scenario: Scenario, spline: Spline, u: np.ndarray, X: np.ndarray) -> float:
     """Least clearance along the curve: dense samples, then the lowest minima refined.
 
     The samples are measured with the scenario's clearance band (exact within
-    :data:`_BAND_REACH_M`, falling back to every obstacle when the whole curve is farther);
-    each of the lowest sampled minima is then bracketed by its neighbours and zoomed in on,
-    vectorised over the brackets, to about 1e-8 in the parameter.
+    :data:`_BAND_REACH_M`, falling back to every obstacle when the whole curve is farther).
     """
     if len(scenario.obstacles) == 0:
         return float("inf")
@@ -114,23 +145,5 @@ def _min_clearance(scenario: Scenario, spline: Spline, u: np.ndarray, X: np.ndar
     d = band.distance(X)
     if d.min() >= band.reach:
         d = scenario.signed_distance(X)
-    best = float(d.min())
-    # Local minima of the sampled clearance (plateaus included), lowest first.
-    left = np.r_[np.inf, d[:-1]]
-    right = np.r_[d[1:], np.inf]
-    cand = np.nonzero((d <= left) & (d <= right))[0]
-    cand = cand[np.argsort(d[cand], kind="stable")][:_REFINED_MINIMA]
-    lo = u[np.maximum(cand - 1, 0)]
-    hi = u[np.minimum(cand + 1, len(u) - 1)]
     bs = spline.to_scipy()
-    grid = np.linspace(0.0, 1.0, 17)
-    rows = np.arange(len(cand))
-    for _ in range(6):
-        t = lo[:, None] + (hi - lo)[:, None] * grid
-        dd = scenario.signed_distance(bs(t.ravel())).reshape(t.shape)
-        j = dd.argmin(axis=1)
-        best = min(best, float(dd.min()))
-        step = (hi - lo) / 16
-        centre = t[rows, j]
-        lo, hi = np.maximum(centre - step, lo), np.minimum(centre + step, hi)
-    return best
+    return _refined_min(lambda t: scenario.signed_distance(bs(t)), u, d)
