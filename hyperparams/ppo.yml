@@ -4,7 +4,7 @@
 #     --conf-file hyperparams/ppo.yml
 UavSplinePlace-v0:
   n_envs: 2
-  n_timesteps: !!float 2e5
+  n_timesteps: !!float 6e5
   policy: 'MlpPolicy'
   # alpha 2.5: GA-optimised knot gaps differ from chord-length ones by up to e^2.5.
   env_kwargs: {bank_size: 512, alpha: 2.5}
