@@ -7,7 +7,7 @@ UavSplinePlace-v0:
   n_timesteps: !!float 6e5
   policy: 'MlpPolicy'
   # alpha 2.5: GA-optimised knot gaps differ from chord-length ones by up to e^2.5.
-  env_kwargs: {bank_size: 512, alpha: 2.5}
+  env_kwargs: {bank_size: 2048, alpha: 2.5}
   normalize: "dict(norm_obs=True, norm_reward=False)"
   n_steps: 1024
   batch_size: 256
