@@ -40,6 +40,7 @@ Results are cached by scenario content (not name): in memory and on disk, see
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import heapq
 import itertools
@@ -193,11 +194,44 @@ def plan_path(scenario: Scenario, config: PlannerConfig = PlannerConfig()) -> np
             logger.debug("plan cache hit (disk) for %s: %s", scenario.name, path)
             _MEMORY_CACHE[key] = hit
             return hit.copy()
+    hit = _packaged_plans().get(key)
+    if hit is not None:
+        logger.debug("plan cache hit (packaged) for %s", scenario.name)
+        _MEMORY_CACHE[key] = hit
+        return hit.copy()
     result = _plan_uncached(scenario, config)
     _MEMORY_CACHE[key] = result.copy()
     if path is not None:
         _store_cached(path, result)
     return result
+
+
+#: Plans shipped with the package for the built-in scenarios (the env's scenario bank and the
+#: suites), keyed like the disk cache, so a fresh install does not replan them. Rebuilt by
+#: ``python -m uav_spline_env.planner --package``; a stale entry simply never matches a key.
+PACKAGED_PLANS = Path(__file__).resolve().with_name("data") / "plans.npz"
+
+
+@functools.lru_cache(maxsize=1)
+def _packaged_plans() -> dict[str, np.ndarray]:
+    try:
+        with np.load(PACKAGED_PLANS) as data:
+            return {k: np.asarray(data[k], dtype=float) for k in data.files}
+    except (OSError, ValueError) as exc:
+        logger.debug("no packaged plans (%s)", exc)
+        return {}
+
+
+def write_packaged_plans(scenarios, path: Path = PACKAGED_PLANS) -> int:
+    """Plan ``scenarios`` with the default config and store them as the packaged plans."""
+    config = PlannerConfig()
+    plans = {cache_key(s, config): plan_path(s, config) for s in scenarios}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz")
+    os.close(fd)
+    np.savez_compressed(tmp, **plans)
+    os.replace(tmp, path)
+    return len(plans)
 
 
 def raw_waypoints(scenario: Scenario, config: PlannerConfig = PlannerConfig()) -> np.ndarray:  # noqa: B008
@@ -822,3 +856,23 @@ def _plan_uncached(scenario: Scenario, config: PlannerConfig) -> np.ndarray:
         f"no collision-free path from start to goal at resolution {tried[0]:g} m "
         f"(retried down to {tried[-1]:g} m; start or goal enclosed?)"
     )
+
+
+def main() -> None:
+    """``python -m uav_spline_env.planner --package``: rebuild :data:`PACKAGED_PLANS`."""
+    import argparse
+
+    from uav_spline_env.scenarios import TEST_SEEDS, TRAIN_SEEDS, default_suite, paper_like
+
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument("--package", action="store_true", required=True)
+    ap.add_argument("--train", type=int, default=2048, help="first N train-split seeds")
+    ap.add_argument("--test", type=int, default=64, help="first N test-split seeds")
+    args = ap.parse_args()
+    seeds = list(TRAIN_SEEDS[: args.train]) + list(TEST_SEEDS[: args.test])
+    n = write_packaged_plans(default_suite() + [paper_like(s) for s in seeds])
+    print(f"{n} plans -> {PACKAGED_PLANS}")
+
+
+if __name__ == "__main__":
+    main()

@@ -386,3 +386,21 @@ def test_edge_classification_against_dense_sampling():
         n_checked += int(hard.sum())
         n_blocked += int(is_blocked.sum())
     assert n_checked > 1000 and n_blocked > 100  # the scene really exercises the checks
+
+
+def test_builtin_scenarios_come_with_packaged_plans(tmp_path, monkeypatch):
+    """A fresh install (empty disk cache) does not replan the env bank or the suites."""
+    from uav_spline_env import planner
+    from uav_spline_env.scenarios import TEST_SEEDS, TRAIN_SEEDS, paper_like, suite
+
+    monkeypatch.setenv("UAV_SPLINE_CACHE_DIR", str(tmp_path))
+    planner.clear_memory_cache()
+
+    def no_planning(*args, **kwargs):
+        raise AssertionError("planned a built-in scenario")
+
+    monkeypatch.setattr(planner, "_plan_uncached", no_planning)
+    for sc in [paper_like(TRAIN_SEEDS[0]), paper_like(TEST_SEEDS[5]), *suite("default")]:
+        wp = planner.raw_waypoints(sc)
+        np.testing.assert_array_equal(wp[0], sc.start)
+        np.testing.assert_array_equal(wp[-1], sc.goal)
