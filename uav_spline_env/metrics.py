@@ -21,9 +21,10 @@ from uav_spline_env.world import Scenario
 
 __all__ = ["METRIC_SAMPLES", "Metrics", "compute_metrics"]
 
-#: Uniform parameter samples for the metrics (the knots are added to them). At 8193 a finer
-#: grid changes max curvature by well under 1 % for the splines of this project.
-METRIC_SAMPLES = 8193
+#: Uniform parameter samples for the metrics (the knots are added to them); the extremes
+#: (least clearance, largest curvature) are then refined locally, so a finer grid changes
+#: max curvature by well under 1 % and the clearance by micrometres.
+METRIC_SAMPLES = 4097
 
 #: Sampled extremes (clearance minima, curvature maxima) refined by a local zoom.
 _REFINED_MINIMA = 8
