@@ -29,7 +29,8 @@ def _rate(env_id: str, n_envs: int, steps: int, hp: dict, subproc: bool) -> floa
     venv = VecNormalize(venv, **(norm if isinstance(norm, dict) else {}))
     ctor = {k: v for k, v in hp.items() if k not in _ZOO_KEYS}
     model = PPO(hp.get("policy", "MlpPolicy"), venv, seed=0, device="cpu", verbose=0, **ctor)
-    model.learn(total_timesteps=ctor["n_steps"] * n_envs)  # warm-up: bank planned, workers up
+    # Warm-up: workers up, the whole bank prepared (planned, fitted, featurised).
+    model.learn(total_timesteps=max(ctor["n_steps"] * n_envs, 8 * hp["env_kwargs"]["bank_size"]))
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps, reset_num_timesteps=False)
     wall = time.perf_counter() - t0
@@ -41,14 +42,21 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--env", default="UavSplinePlace-v0")
     ap.add_argument("--steps", type=int, default=8192)
+    ap.add_argument("--bank-size", type=int, default=64,
+                    help="scenario bank of the measured envs (small, so the warm-up prepares "
+                         "all of it and the steady state is timed)")
     args = ap.parse_args()
     hp = load_hyperparams("ppo", args.env)
+    hp["env_kwargs"] = {**hp.get("env_kwargs", {}), "bank_size": args.bank_size}
     n = int(hp.get("n_envs", 2))
+    print(f"{args.env}: env steps/s inside PPO.learn ({args.steps} steps, "
+          f"bank of {args.bank_size})")
     base = _rate(args.env, 1, args.steps, hp, subproc=False)
-    fast = _rate(args.env, n, args.steps, hp, subproc=True)
-    print(f"{args.env}: env steps/s inside PPO.learn ({args.steps} steps)")
-    print(f"  DummyVecEnv, 1 env          {base:8.0f} steps/s")
-    print(f"  SubprocVecEnv, {n} envs       {fast:8.0f} steps/s   x{fast / base:.2f}")
+    print(f"  DummyVecEnv, 1 env (baseline)  {base:8.0f} steps/s")
+    for k, subproc in ((n, True), (8, False), (8, True)):
+        rate = _rate(args.env, k, args.steps, hp, subproc=subproc)
+        kind = "SubprocVecEnv" if subproc else "DummyVecEnv"
+        print(f"  {kind}, {k} envs{' ' * (14 - len(kind))}{rate:8.0f} steps/s   x{rate / base:.2f}")
 
 
 if __name__ == "__main__":

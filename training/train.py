@@ -76,6 +76,9 @@ class TrainConfig:
     hyperparams : Path or None
         rl-zoo3 YAML file; default ``hyperparams/<algo>.yml``.
     progress_bar : bool
+    vec_env : str
+        ``"subproc"`` (default: one process per environment) or ``"dummy"`` (all in this
+        process; faster on two cores, where the per-step policy call dominates).
     """
 
     algo: str
@@ -89,6 +92,7 @@ class TrainConfig:
     eval_episodes: int = 32
     hyperparams: Path | None = None
     progress_bar: bool = True
+    vec_env: str = "subproc"
 
 
 def _algo_class(name: str):
@@ -156,7 +160,7 @@ def _make_envs(cfg: TrainConfig, hp: dict[str, Any], split: str, n_envs: int, se
     if split == "test":
         # A fixed evaluation bank: the same scenarios at every evaluation, planned once.
         kwargs["bank_size"] = cfg.eval_episodes
-    vec_cls = SubprocVecEnv if n_envs > 1 else DummyVecEnv
+    vec_cls = SubprocVecEnv if n_envs > 1 and cfg.vec_env == "subproc" else DummyVecEnv
     return make_vec_env(
         f"uav_spline_env:{cfg.env_id}",
         n_envs=n_envs,
@@ -344,6 +348,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--eval-episodes", type=int, default=32)
     p.add_argument("--hyperparams", type=Path, default=None, help="rl-zoo3 YAML file")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.add_argument("--vec-env", choices=("subproc", "dummy"), default="subproc",
+                   help="SubprocVecEnv (default) or DummyVecEnv for the training envs")
 
 
 def run(args: argparse.Namespace) -> int:
