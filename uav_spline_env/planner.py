@@ -753,7 +753,7 @@ def _thin(grid: _Grid, path: list[int]) -> np.ndarray:
     return grid.coords(cells)
 
 
-def _densify(points: np.ndarray, max_spacing: float) -> np.ndarray:
+def densify(points: np.ndarray, max_spacing: float) -> np.ndarray:
     """Split segments longer than ``max_spacing`` into equal pieces; ``(m, 3)`` -> ``(W, 3)``."""
     out = [points[:1]]
     for a, b in itertools.pairwise(points):
@@ -837,7 +837,7 @@ def _plan_uncached(scenario: Scenario, config: PlannerConfig) -> np.ndarray:
         chain = chain[np.concatenate([[True], step > 0])]
         if len(chain) == 1:  # start == goal
             chain = np.stack([start, goal])
-        result = _densify(chain, config.max_spacing_m)
+        result = densify(chain, config.max_spacing_m)
         result[0], result[-1] = start, goal
         logger.info(
             "%s: planned %d waypoints at resolution %g m in %.3f s",

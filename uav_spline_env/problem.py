@@ -22,7 +22,7 @@ from uav_spline_env.bspline import (
 )
 from uav_spline_env.config import CostConfig, SplineConfig
 from uav_spline_env.cost import TERMS, CostResult, cost
-from uav_spline_env.planner import PlannerConfig, raw_waypoints
+from uav_spline_env.planner import PlannerConfig, densify, raw_waypoints
 from uav_spline_env.world import ClearanceBand, Scenario  # noqa: F401 - ClearanceBand: docs
 
 __all__ = ["Problem"]
@@ -110,14 +110,19 @@ class Problem:
         """Problem for a scenario: its file's waypoints, or the (cached) planner's track.
 
         A file's track that does not begin at ``start`` or end at ``goal`` gets them added, so
-        the pinned fit always joins start to goal.
+        the pinned fit always joins start to goal, and its segments longer than the planner's
+        ``max_spacing_m`` are split into equal pieces (the polyline is unchanged; a sparse track
+        would leave the least-squares fit underdetermined).
         """
-        wp = np.asarray(raw_waypoints(scenario, planner or PlannerConfig()), dtype=float)
+        planner = planner or PlannerConfig()
+        wp = np.asarray(raw_waypoints(scenario, planner), dtype=float)
         if not np.allclose(wp[0], scenario.start):
             wp = np.vstack([scenario.start, wp])
         if not np.allclose(wp[-1], scenario.goal):
             wp = np.vstack([wp, scenario.goal])
         wp[0], wp[-1] = scenario.start, scenario.goal
+        if scenario.waypoints is not None:
+            wp = densify(wp, planner.max_spacing_m)
         return cls(scenario, wp, spline or SplineConfig(), cost_config or CostConfig())
 
     # --- knots -----------------------------------------------------------------------------
