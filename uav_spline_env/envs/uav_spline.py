@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import math
+from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from typing import Any
 
@@ -80,7 +81,7 @@ def check_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     return np.minimum(np.maximum(a, -1.0), 1.0)  # a copy: the caller's array is left alone
 
 
-class SplineEnvBase(gym.Env[np.ndarray, np.ndarray]):
+class SplineEnvBase(gym.Env[np.ndarray, np.ndarray], ABC):
     """Shared plumbing of the spline envs: scenario source, episode entry, info, rendering.
 
     Subclasses define the spaces, ``reset`` and ``step``; see :class:`UavSplineEnv` for the
@@ -182,8 +183,9 @@ class SplineEnvBase(gym.Env[np.ndarray, np.ndarray]):
 
     # --- rendering -------------------------------------------------------------------------
 
-    def current_spline(self) -> Spline:  # pragma: no cover - overridden
-        raise NotImplementedError
+    @abstractmethod
+    def current_spline(self) -> Spline:
+        """The spline the env holds now (full knots, control points in m)."""
 
     def _frame(self) -> np.ndarray:
         from uav_spline_env.plotting import figure_to_rgb, plot_scenario
