@@ -341,7 +341,7 @@ def cost_and_gradient(
     gV += wo * (ws * pen / m)[:, None] * unit_V
     # L depends on V through ds
     gV += gL * ws[:, None] * unit_V
-    knots_term = float(_knot_term(np.asarray(knots, dtype=float), 3))
+    knots_term = float(_knot_term(np.asarray(knots, dtype=float), problem.degree))
     total = (
         w.data * data
         + w.curvature * curvature
