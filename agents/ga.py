@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from agents.refine import RefineConfig, RefineResult, escalation, refine
+from agents.refine import RefineConfig, RefineResult, better, escalation, refine
 from agents.solver import make_solution
 from uav_spline_env.bspline import Spline, fit_control_points
 from uav_spline_env.cost import CostResult
@@ -417,11 +417,6 @@ def distinct_best(population: np.ndarray, costs: np.ndarray, k: int, min_dist: f
     return np.array(picked, dtype=int)
 
 
-def _better(a: RefineResult, b: RefineResult) -> bool:
-    """Safe (collision-free, inside the airspace) beats unsafe; then lower J."""
-    return (a.safe, -a.cost) > (b.safe, -b.cost)
-
-
 #: Default GA of the re-knotting polish: a short search around the refined curve's knots.
 POLISH_GA = GAConfig(generations=30, stall_generations=10, init_scale=0.5)
 
@@ -497,7 +492,7 @@ class GARefineSolver:
         evaluations = res.evaluations + len(starts) + sum(r.evaluations for r in results)
         best = results[0]
         for r in results[1:]:
-            best = r if _better(r, best) else best
+            best = r if better(r, best) else best
         history.append(best.cost)
         for _ in range(self.polish_rounds):
             base = best.spline.interior_knots
@@ -509,7 +504,7 @@ class GARefineSolver:
             cand = refine(problem, Spline(problem.full_knots(pol.best), c, problem.degree),
                           self.refine)
             evaluations += pol.evaluations + cand.evaluations
-            if not _better(cand, best):
+            if not better(cand, best):
                 break
             best = cand
             history.append(best.cost)
@@ -523,7 +518,7 @@ class GARefineSolver:
         for prob in escalation(problem, self.growth, self.max_growth):
             best, history, used = self._solve_at(prob, rng)
             evaluations += used
-            if chosen is None or _better(best, chosen[0]):
+            if chosen is None or better(best, chosen[0]):
                 chosen = (best, history)
             if best.safe:
                 break

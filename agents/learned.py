@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from agents.ga import GAConfig, initial_population, run_ga
-from agents.refine import RefineConfig, RefineResult, escalation, refine
+from agents.refine import RefineConfig, better, escalation, refine
 from agents.registry import SolverUnavailable
 from agents.solver import make_solution
 from uav_spline_env.envs.scenario_source import prepare_problem
@@ -140,10 +140,6 @@ def load_policy(model_dir: str | Path | None = None) -> KnotPolicy:
                       n_control, n_bins, alpha, folder)
 
 
-def _better(a: RefineResult, b: RefineResult) -> bool:
-    return (a.safe, -a.cost) > (b.safe, -b.cost)
-
-
 @dataclass(frozen=True)
 class PPOSolver:
     """The policy's knots, control points by the pinned least-squares fit."""
@@ -186,13 +182,13 @@ class PPORefineSolver:
         evaluations = len(starts) + sum(r.evaluations for r in results)
         best = results[0]
         for r in results[1:]:
-            best = r if _better(r, best) else best
+            best = r if better(r, best) else best
         if not best.safe:
             # More control points than the policy knows: chord knots, as chord+refine would.
             for prob in list(escalation(problem, self.growth, self.max_growth))[1:]:
                 r = refine(prob, prob.spline_from_knots(prob.chord_knots()), self.config)
                 evaluations += r.evaluations + 1
-                best = r if _better(r, best) else best
+                best = r if better(r, best) else best
                 if r.safe:
                     break
         elapsed = time.perf_counter() - t0

@@ -122,6 +122,11 @@ class RefineResult:
     history: tuple[float, ...]
 
 
+def better(a: RefineResult, b: RefineResult) -> bool:
+    """Safe (collision-free, inside the airspace) beats unsafe; then lower J."""
+    return (a.safe, -a.cost) > (b.safe, -b.cost)
+
+
 def violating_samples(problem: Problem, mats: list[np.ndarray], c: np.ndarray) -> np.ndarray:
     """Which cost samples violate a limit, shape ``(S,)`` bool.
 

@@ -10,10 +10,6 @@ with the chord-length baseline's J beside it. ``--csv FILE`` also writes the row
 from __future__ import annotations
 
 import argparse
-import csv
-import io
-import os
-import tempfile
 from pathlib import Path
 
 from training.errors import InputError
@@ -95,13 +91,7 @@ def run(args: argparse.Namespace) -> int:
     rows = evaluate_policy(args.model, _scenarios(args.scenarios, args.n))
     print(_format(rows))
     if args.csv is not None:
-        buf = io.StringIO()
-        writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-        args.csv.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=args.csv.parent, suffix=".tmp")
-        with os.fdopen(fd, "w") as fh:
-            fh.write(buf.getvalue())
-        os.replace(tmp, args.csv)
+        from training.report import COLUMNS, write_rows
+
+        write_rows(args.csv, rows, columns=[*COLUMNS, "chord_cost_total"])
     return 0

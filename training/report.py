@@ -129,17 +129,21 @@ def _cell(value: object) -> str:
     return str(value)
 
 
-def write_rows(path: str | os.PathLike, rows: Iterable[Mapping[str, object]]) -> None:
-    """Write ``results.csv`` atomically (temporary file in the same folder, then rename)."""
+def write_rows(
+    path: str | os.PathLike,
+    rows: Iterable[Mapping[str, object]],
+    columns: Sequence[str] = COLUMNS,
+) -> None:
+    """Write rows as CSV atomically (temporary file in the same folder, then rename)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w", newline="") as fh:
             writer = csv.writer(fh)
-            writer.writerow(COLUMNS)
+            writer.writerow(columns)
             for row in rows:
-                writer.writerow([_cell(row[name]) for name in COLUMNS])
+                writer.writerow([_cell(row[name]) for name in columns])
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

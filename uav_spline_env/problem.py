@@ -23,7 +23,7 @@ from uav_spline_env.bspline import (
 from uav_spline_env.config import CostConfig, SplineConfig
 from uav_spline_env.cost import TERMS, CostResult, cost
 from uav_spline_env.planner import PlannerConfig, densify, raw_waypoints
-from uav_spline_env.world import ClearanceBand, Scenario  # noqa: F401 - ClearanceBand: docs
+from uav_spline_env.world import Scenario
 
 __all__ = ["Problem"]
 
@@ -51,7 +51,7 @@ class Problem:
         Uniform parameters where J samples the curve, and their trapezoidal weights (sum 1).
     eval_params : ndarray, shape (S + W,)
         ``sample_params`` then ``params``: everything the cost evaluates, in one pass.
-    band : ClearanceBand
+    band : uav_spline_env.world.ClearanceBand
         Exact clearance within buffer + margin, used by the obstacle term.
     limit_scale, limit_offset, curvature_norm, weight_vector
         Constants of the cost (UAV limit ratios, curvature normaliser, term weights in
