@@ -15,10 +15,12 @@ batch of curves is evaluated from per-span Taylor coefficients (:func:`evaluate_
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import BSpline
+from scipy.linalg.lapack import dposv
 
 __all__ = [
     "Spline",
@@ -88,8 +90,12 @@ class Spline:
 def clamp(interior: np.ndarray, degree: int = 3) -> np.ndarray:
     """Full clamped knot vector(s) from interior knots: ``(..., q) -> (..., q + 2 degree + 2)``."""
     interior = np.asarray(interior, dtype=float)
-    shape = interior.shape[:-1] + (degree + 1,)
-    return np.concatenate([np.zeros(shape), interior, np.ones(shape)], axis=-1)
+    q = interior.shape[-1]
+    out = np.empty(interior.shape[:-1] + (q + 2 * degree + 2,))
+    out[..., : degree + 1] = 0.0
+    out[..., degree + 1 : degree + 1 + q] = interior
+    out[..., degree + 1 + q :] = 1.0
+    return out
 
 
 def _spans(knots: np.ndarray, u: np.ndarray, degree: int) -> np.ndarray:
@@ -215,11 +221,12 @@ def evaluate_batch(
 
     Notes
     -----
-    One spline is evaluated by :class:`scipy.interpolate.BSpline` (compiled, and the oracle).
-    A batch is converted to piecewise-polynomial form per span, ``C(u) = sum_j a_j (u - t_s)^j``
-    with ``a_j = C^(j)(t_s) / j!`` from :func:`basis_matrices` at the span starts only, and then
-    evaluated by Horner's rule, so the basis recursion runs on ``P * n_spans`` points instead
-    of ``P * S``.
+    One spline at up to :data:`_SCIPY_MAX_POINTS` parameters is evaluated by
+    :class:`scipy.interpolate.BSpline` (compiled, and the oracle). Otherwise the splines are
+    converted to piecewise-polynomial form per span, ``C(u) = sum_j a_j (u - t_s)^j`` with
+    ``a_j = C^(j)(t_s) / j!`` at the span starts only (from scipy for one spline, from the
+    Cox-de Boor triangle for a batch), and evaluated by Horner's rule, so the basis recursion
+    runs on ``P * n_spans`` points instead of ``P * S``.
     """
     knots = np.asarray(knots, dtype=float)
     c = np.asarray(control_points, dtype=float)
@@ -227,13 +234,33 @@ def evaluate_batch(
     k = degree
     if knots.ndim == 1:
         spl = BSpline.construct_fast(knots, c, k)
-        return [spl(u, nu=d) for d in range(max_derivative + 1)]
+        if len(u) <= _SCIPY_MAX_POINTS:
+            return [spl(u, nu=d) for d in range(max_derivative + 1)]
+        # Many points: scipy gives the Taylor coefficients at the span starts, Horner the rest.
+        starts = knots[k : len(knots) - k - 1]
+        coef = np.stack([spl(starts, nu=j) / math.factorial(j) for j in range(k + 1)])
+        return [d[0] for d in _horner(knots[None], coef[:, None], u, k, max_derivative)]
+    return _horner(knots, _span_coefficients(knots, c, k), u, k, max_derivative)
+
+
+#: Above this many points, one spline is evaluated by Horner's rule on per-span Taylor
+#: coefficients (scipy's per-point de Boor evaluation costs more per point).
+_SCIPY_MAX_POINTS = 1500
+
+
+def _horner(
+    knots: np.ndarray, coef: np.ndarray, u: np.ndarray, k: int, max_derivative: int
+) -> list[np.ndarray]:
+    """Evaluate ``C(u) = sum_j a_j (u - t_s)^j`` and its derivatives, ``(P, S, 3)`` each.
+
+    ``coef`` is ``(k+1, P, n-k, 3)``: ``a_j = C^(j)(t_s) / j!`` of every span ``s``.
+    """
     P, m = knots.shape
     n = m - k - 1
     starts = knots[:, k:n]  # (P, n - k) span starts
     # (k+1, 3, P * spans): components first, so every array below has a long contiguous last
     # axis (numpy is slow on a trailing axis of length 3).
-    coef = np.moveaxis(_span_coefficients(knots, c, k), -1, 1).reshape(k + 1, 3, -1)
+    coef = np.moveaxis(coef, -1, 1).reshape(k + 1, 3, -1)
     fact = [1.0, 1.0, 2.0, 6.0, 24.0, 120.0]
     # Span number of each shared sample: how many interior knots are <= u, by counting where
     # each row's knots fall among the sorted samples (P * q look-ups instead of P * S).
@@ -384,6 +411,20 @@ def chord_knots(params: np.ndarray, n_control: int, degree: int = 3) -> np.ndarr
     return repair_knots(knots, min_knot_gap(q, 0.01))
 
 
+def _solve_spd(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve the batch of symmetric positive definite systems ``A x = b``, ``(P, n, n)``.
+
+    One system goes straight to LAPACK's Cholesky solver (a fifth of ``np.linalg.solve``'s
+    call overhead, which dominates at this size); a batch, or a system LAPACK finds not
+    positive definite, goes to ``np.linalg.solve``.
+    """
+    if len(A) == 1:
+        _, x, info = dposv(A[0], b[0])
+        if info == 0:
+            return x[None]
+    return np.linalg.solve(A, b)
+
+
 @functools.lru_cache(maxsize=64)
 def _eye(n: int) -> np.ndarray:
     eye = np.eye(n)
@@ -451,7 +492,7 @@ def fit_control_points(
     y = np.asarray(points, dtype=float)
     Bt = B.transpose(0, 2, 1)
     BtB = Bt @ B
-    lam = regularization * np.trace(BtB, axis1=1, axis2=2)[:, None, None] / n
+    lam = regularization * np.einsum("pii->p", BtB)[:, None, None] / n
     A = BtB + lam * _second_difference_gram(n)
     rhs = Bt @ y
     if not pin_ends:
@@ -461,5 +502,5 @@ def fit_control_points(
         c = np.empty((P, n, 3))
         c[:, 0], c[:, -1] = y[0], y[-1]
         rhs_in = rhs[:, 1:-1] - A[:, 1:-1, :1] * y[0] - A[:, 1:-1, -1:] * y[-1]
-        c[:, 1:-1] = np.linalg.solve(A[:, 1:-1, 1:-1], rhs_in)
+        c[:, 1:-1] = _solve_spd(A[:, 1:-1, 1:-1], rhs_in)
     return c[0] if single else c

@@ -100,8 +100,9 @@ def menger_curvature(points: np.ndarray) -> np.ndarray:
 def _knot_term(knots: np.ndarray, degree: int) -> np.ndarray:
     n = knots.shape[-1] - degree - 1
     # Spans of a clamped vector on [0, 1] sum to 1, so their mean is 1 / (n - degree).
-    r = np.log(np.maximum(np.diff(knots[..., degree : n + 1], axis=-1), 1e-12) * (n - degree))
-    return (r * r).mean(axis=-1)
+    spans = knots[..., degree + 1 : n + 1] - knots[..., degree:n]
+    r = np.log(np.maximum(spans, 1e-12) * (n - degree))
+    return np.einsum("...i,...i->...", r, r) * (1.0 / r.shape[-1])
 
 
 def _penalty(x: np.ndarray) -> np.ndarray:
@@ -120,40 +121,50 @@ def _terms_from_samples(
     degree: int,
     samples: bool = False,
 ) -> CostResult:
-    """The term formulas, shared by cubic batches and polylines. Arrays are ``(P, S, ...)``."""
+    """The term formulas, shared by cubic batches and polylines. Arrays are ``(P, S, ...)``.
+
+    Written for one spline as much as for a batch: each step is one numpy call on the whole
+    ``(P, S)`` block, written into preallocated rows (a single spline costs ~40 small calls,
+    so their count, not their size, sets the time).
+    """
     cfg = problem.cost_config
     m = cfg.clearance_margin_m
+    P, S = ds.shape
     L = ds.sum(axis=-1)
     dev = at_waypoints - problem.waypoints
     sq_dev = np.einsum("...i,...i->...", dev, dev)
-    # Dynamics: speed, acceleration and curvature against their limits, stacked.
-    ratio = np.stack([vel, acc, kappa, vel]) * problem.limit_scale + problem.limit_offset
+    # Integrands of the curvature, dynamics and obstacle terms, one row each, so a single
+    # matmul with ds integrates all three.
+    f = np.empty((P, 3, S))
+    np.multiply(kappa, kappa, out=f[:, 0])
+    # Dynamics: speed, acceleration and curvature against their limits, "scale * value +
+    # offset" per row, violated when positive.
+    ratio = np.empty((4, P, S))
+    for row, value in enumerate((vel, acc, kappa, vel)):
+        np.multiply(value, problem.limit_scale[row], out=ratio[row])
+    ratio += problem.limit_offset
     np.maximum(ratio, 0.0, out=ratio)
-    viol = np.einsum("k...,k...->...", ratio, ratio)
+    np.square(ratio, out=ratio)
+    ratio.sum(axis=0, out=f[:, 1])
+    # Clearance band and airspace: penetration depths in margins.
     clearance = problem.band.distance(points)
-    # Clearance band and airspace: penetration depths in margins, stacked.
-    depth = np.stack(
-        [
-            (problem.scenario.buffer + m - clearance) * (1.0 / m),
-            problem.scenario.bounds_distance(points) * (-1.0 / cfg.airspace_scale_m),
-        ]
-    )
+    depth = np.empty((2, P, S))
+    np.subtract(problem.scenario.buffer + m, clearance, out=depth[0])
+    depth[0] *= 1.0 / m
+    np.multiply(problem.scenario.bounds_distance(points), -1.0 / cfg.airspace_scale_m, out=depth[1])
     np.maximum(depth, 0.0, out=depth)
-    d2 = depth * depth
-    pen = np.einsum("k...,k...->...", d2, 1.0 + d2)
-    table = np.stack(
-        [
-            sq_dev.mean(axis=-1) * (1.0 / cfg.data_scale_m**2),
-            np.einsum("...s,...s->...", kappa * kappa, ds) * problem.curvature_norm,
-            np.einsum("...s,...s->...", viol, ds) / np.maximum(L, 1e-9),
-            L * (1.0 / problem.raw_length_m),
-            np.broadcast_to(_knot_term(knots, degree), L.shape),
-            np.einsum("...s,...s->...", pen, ds) * (1.0 / m),
-        ],
-        axis=-1,
-    )  # (P, 6)
+    np.square(depth, out=depth)
+    (depth * (1.0 + depth)).sum(axis=0, out=f[:, 2])
+    integral = np.matmul(f, ds[..., None])[..., 0]  # (P, 3)
+    table = np.empty((P, len(TERMS)))
+    table[:, 0] = sq_dev.sum(axis=-1) * (1.0 / (sq_dev.shape[-1] * cfg.data_scale_m**2))
+    table[:, 1] = integral[:, 0] * problem.curvature_norm
+    table[:, 2] = integral[:, 1] / np.maximum(L, 1e-9)
+    table[:, 3] = L * (1.0 / problem.raw_length_m)
+    table[:, 4] = _knot_term(knots, degree)
+    table[:, 5] = integral[:, 2] * (1.0 / m)
     total = table @ problem.weight_vector
-    terms = {name: table[..., i] for i, name in enumerate(TERMS)}
+    terms = {name: table[:, i] for i, name in enumerate(TERMS)}
     extra = None
     if samples:
         extra = {
@@ -198,26 +209,22 @@ def cost(
     X, V, A = evaluate_batch(knots, c, problem.eval_params, degree, 2)
     if knots.ndim == 1:
         knots, X, V, A = knots[None], X[None], V[None], A[None]
-    X, at_wp, V, A = X[:, :S], X[:, S:], V[:, :S], A[:, :S]
+    V, A = V[:, :S], A[:, :S]
     VV = np.einsum("...i,...i->...", V, V)
     VA = np.einsum("...i,...i->...", V, A)
     AA = np.einsum("...i,...i->...", A, A)
     sp = np.sqrt(VV)
-    ds = problem.sample_weights * sp
+    ds = sp * problem.sample_weights
     # T = L / v_cruise, so v = |C'| / T and a = |C''| / T^2.
     inv_T = problem.cost_config.limits.v_cruise_mps / ds.sum(axis=-1, keepdims=True)
-    kappa = np.sqrt(np.maximum(VV * AA - VA * VA, 0.0)) / np.maximum(VV * sp, 1e-27)
+    kappa = np.maximum(VV * AA - VA * VA, 0.0)
+    np.sqrt(kappa, out=kappa)
+    kappa /= np.maximum(VV * sp, 1e-27)
+    np.sqrt(AA, out=AA)
+    AA *= inv_T * inv_T
+    sp *= inv_T
     return _terms_from_samples(
-        problem,
-        X,
-        ds,
-        kappa,
-        sp * inv_T,
-        np.sqrt(AA) * (inv_T * inv_T),
-        at_wp,
-        knots,
-        degree,
-        samples,
+        problem, X[:, :S], ds, kappa, sp, AA, X[:, S:], knots, degree, samples
     )
 
 

@@ -29,9 +29,12 @@ METRIC_SAMPLES = 4097
 #: Sampled extremes (clearance minima, curvature maxima) refined by a local zoom.
 _REFINED_MINIMA = 8
 
-#: Band beyond the buffer where the samples' clearance is taken from the scenario's
-#: :class:`~uav_spline_env.world.ClearanceBand` (exact there) instead of every obstacle, m.
-_BAND_REACH_M = 100.0
+#: Relative positions of one zoom step's evaluations inside a bracket.
+_ZOOM_GRID = np.linspace(0.0, 1.0, 33)
+#: Bands beyond the buffer where the samples' clearance is taken from the scenario's
+#: :class:`~uav_spline_env.world.ClearanceBand` (exact there) instead of every obstacle, m,
+#: narrowest first (10 m is the cost's default margin, so that band is usually built already).
+_BAND_REACHES_M = (10.0, 100.0)
 
 
 @dataclass(frozen=True)
@@ -70,7 +73,8 @@ def compute_metrics(scenario: Scenario, spline: Spline, limits: UavLimits) -> Me
     ders = evaluate_batch(spline.knots, spline.control_points, u, k, min(2, k))
     X, V = ders[0], ders[1]
     A = ders[2] if k >= 2 else np.zeros_like(X)
-    length = float(np.linalg.norm(np.diff(X, axis=0), axis=1).sum())
+    step = np.diff(X, axis=0)
+    length = float(np.sqrt(np.einsum("ij,ij->i", step, step)).sum())
     direct = float(np.linalg.norm(np.subtract(scenario.goal, scenario.start)))
     T = length / limits.v_cruise_mps if length > 0 else 1.0
     if k == 1:
@@ -81,13 +85,13 @@ def compute_metrics(scenario: Scenario, spline: Spline, limits: UavLimits) -> Me
         # A polyline turns instantly; report the centripetal demand at cruise speed.
         max_accel = float(limits.v_cruise_mps**2 * max_kappa)
     else:
-        sp = np.linalg.norm(V, axis=1)
+        sp = np.sqrt(np.einsum("ij,ij->i", V, V))
         bs = spline.to_scipy()
         # Refined like the clearance: a near-stall of the parametrisation can hide a sharp
         # hook between samples.
         max_kappa = -_refined_min(lambda t: -_kappa(bs(t, 1), bs(t, 2)), u, -_kappa(V, A))
         max_speed = float(sp.max() / T)
-        max_accel = float(np.linalg.norm(A, axis=1).max() / T**2)
+        max_accel = float(np.sqrt(np.einsum("ij,ij->i", A, A).max()) / T**2)
     clearance = _min_clearance(scenario, spline, u, X)
     inside = bool(scenario.bounds_distance(X).min() >= -1e-9)
     return Metrics(
@@ -103,17 +107,21 @@ def compute_metrics(scenario: Scenario, spline: Spline, limits: UavLimits) -> Me
 
 
 def _kappa(V: np.ndarray, A: np.ndarray) -> np.ndarray:
-    sp = np.linalg.norm(V, axis=-1)
-    cross = np.linalg.norm(np.cross(V, A), axis=-1)
-    return np.divide(cross, sp**3, out=np.zeros_like(sp), where=sp > 1e-12)
+    """``|V x A| / |V|^3`` from dot products (np.cross and norms over a trailing axis of
+    3 are slow); 0 where the curve stalls."""
+    VV = np.einsum("...i,...i->...", V, V)
+    VA = np.einsum("...i,...i->...", V, A)
+    AA = np.einsum("...i,...i->...", A, A)
+    num = np.sqrt(np.maximum(VV * AA - VA * VA, 0.0))
+    return np.divide(num, VV * np.sqrt(VV), out=np.zeros_like(VV), where=VV > 1e-24)
 
 
 def _refined_min(fn, u: np.ndarray, values: np.ndarray) -> float:
     """Least value of ``fn`` along ``u``: the lowest sampled local minima, zoomed in on.
 
     Each of the :data:`_REFINED_MINIMA` lowest local minima of the samples ``values`` (ends
-    included) is bracketed by its neighbours, and the brackets are narrowed eightfold six
-    times on 17-point grids, vectorised over the brackets (to about 1e-8 in ``u``).
+    included) is bracketed by its neighbours, and the brackets are narrowed sixteenfold five
+    times on 33-point grids, vectorised over the brackets (to about 5e-10 in ``u``).
     """
     best = float(values.min())
     left = np.r_[np.inf, values[:-1]]
@@ -122,13 +130,13 @@ def _refined_min(fn, u: np.ndarray, values: np.ndarray) -> float:
     cand = cand[np.argsort(values[cand], kind="stable")][:_REFINED_MINIMA]
     lo = u[np.maximum(cand - 1, 0)]
     hi = u[np.minimum(cand + 1, len(u) - 1)]
-    grid = np.linspace(0.0, 1.0, 17)
+    grid = _ZOOM_GRID
     rows = np.arange(len(cand))
-    for _ in range(6):
+    for _ in range(5):
         t = lo[:, None] + (hi - lo)[:, None] * grid
         vals = fn(t.ravel()).reshape(t.shape)
         best = min(best, float(vals.min()))
-        step = (hi - lo) / 16
+        step = (hi - lo) * (1.0 / (len(grid) - 1))
         centre = t[rows, vals.argmin(axis=1)]
         lo, hi = np.maximum(centre - step, lo), np.minimum(centre + step, hi)
     return best
@@ -137,14 +145,22 @@ def _refined_min(fn, u: np.ndarray, values: np.ndarray) -> float:
 def _min_clearance(scenario: Scenario, spline: Spline, u: np.ndarray, X: np.ndarray) -> float:
     """Least clearance along the curve: dense samples, then the lowest minima refined.
 
-    The samples are measured with the scenario's clearance band (exact within
-    :data:`_BAND_REACH_M`, falling back to every obstacle when the whole curve is farther).
+    Samples and zoom are measured with the narrowest of the scenario's clearance bands
+    (exact within :data:`_BAND_REACHES_M` beyond the buffer) that reaches the curve, or
+    against every obstacle when the whole curve is farther.
     """
     if len(scenario.obstacles) == 0:
         return float("inf")
-    band = scenario.clearance_band(scenario.buffer + _BAND_REACH_M)
-    d = band.distance(X)
-    if d.min() >= band.reach:
-        d = scenario.signed_distance(X)
+    for reach in _BAND_REACHES_M:
+        band = scenario.clearance_band(scenario.buffer + reach)
+        d = band.distance(X)
+        # A band is exact below its reach, and the zoom only looks near sampled minima, so it
+        # serves the refinement too once the curve comes within its reach.
+        if d.min() < band.reach:
+            measure = band.distance
+            break
+    else:
+        measure = scenario.signed_distance
+        d = measure(X)
     bs = spline.to_scipy()
-    return _refined_min(lambda t: scenario.signed_distance(bs(t)), u, d)
+    return _refined_min(lambda t: measure(bs(t)), u, d)

@@ -91,7 +91,7 @@ class Problem:
         scale = np.array(
             [1 / lim.v_max_mps, 1 / lim.a_max_mps2, 1 / lim.kappa_max_per_m, -1 / lim.v_min_mps]
         )
-        object.__setattr__(self, "limit_scale", scale.reshape(4, 1, 1))
+        object.__setattr__(self, "limit_scale", tuple(float(v) for v in scale))
         object.__setattr__(self, "limit_offset", np.array([-1.0, -1.0, -1.0, 1.0]).reshape(4, 1, 1))
         norm = 1.0 / (cfg.curvature_scale_per_m**2 * self.raw_length_m)
         object.__setattr__(self, "curvature_norm", norm)
@@ -163,10 +163,11 @@ class Problem:
 
     # --- fitting and scoring ---------------------------------------------------------------
 
-    def fit(self, interior: np.ndarray) -> np.ndarray:
+    def fit(self, interior: np.ndarray, full: np.ndarray | None = None) -> np.ndarray:
         """Control points by the pinned least-squares fit, ``(q,) -> (n, 3)`` or
-        ``(P, q) -> (P, n, 3)``. Interior knots must already be repaired."""
-        knots = self.full_knots(interior)
+        ``(P, q) -> (P, n, 3)``. Interior knots must already be repaired; pass their
+        ``full_knots`` too when already at hand."""
+        knots = self.full_knots(interior) if full is None else full
         return fit_control_points(knots, self.params, self.waypoints, self.degree)
 
     def spline_from_knots(self, interior: np.ndarray) -> Spline:

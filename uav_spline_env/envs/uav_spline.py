@@ -74,11 +74,15 @@ def check_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
         if a.size != math.prod(shape):
             raise ValueError(f"action must have shape {shape}, got {a.shape}")
         a = a.reshape(shape)
-    if not np.isfinite(a).all():
-        flat = a.ravel()
-        i = int(np.flatnonzero(~np.isfinite(flat))[0])
-        raise ValueError(f"action[{i}] is {flat[i]!r}: actions must be finite")
-    return np.minimum(np.maximum(a, -1.0), 1.0)  # a copy: the caller's array is left alone
+    # A finite sum means every entry is finite (the cheap test); otherwise look closer, since
+    # huge finite entries can also overflow the sum.
+    if not math.isfinite(a.sum()):
+        bad = np.flatnonzero(~np.isfinite(a.ravel()))
+        if len(bad):
+            i = int(bad[0])
+            raise ValueError(f"action[{i}] is {a.ravel()[i]!r}: actions must be finite")
+    out = np.maximum(a, -1.0)  # a copy: the caller's array is left alone
+    return np.minimum(out, 1.0, out=out)
 
 
 class SplineEnvBase(gym.Env[np.ndarray, np.ndarray], ABC):
@@ -483,7 +487,7 @@ class UavSplineEnv(SplineEnvBase):
             t = p.repair(t + move)
             self._knots = t
             self._full = full = p.full_knots(t)
-            c = p.fit(t)
+            c = p.fit(t, full)
         else:
             full = self._full
             c = e.chord_control_points
@@ -529,7 +533,8 @@ class UavSplineEnv(SplineEnvBase):
         obs[lay["global"]] = self._global_features(j, terms, (self._t / self.horizon,))
         if "offsets" in lay:
             obs[lay["offsets"]] = self._offsets.ravel() / self.max_offset_m
-        return np.clip(obs, -1.0, 1.0, out=obs)
+        np.maximum(obs, -1.0, out=obs)  # np.clip costs twice as much at this size
+        return np.minimum(obs, 1.0, out=obs)
 
     def current_spline(self) -> Spline:
         """The current spline (full knots, control points in m, degree 3)."""
