@@ -316,6 +316,7 @@ def _write_config(out: Path, cfg: TrainConfig, hp: dict[str, Any], **extra: Any)
         "timesteps": cfg.timesteps,
         "seed": cfg.seed,
         "n_envs": cfg.n_envs,
+        "vec_env": cfg.vec_env,
         "eval_freq": cfg.eval_freq,
         "checkpoint_freq": cfg.checkpoint_freq,
         "hyperparams": {
@@ -373,6 +374,7 @@ def run(args: argparse.Namespace) -> int:
         eval_episodes=args.eval_episodes,
         hyperparams=args.hyperparams,
         progress_bar=not args.no_progress,
+        vec_env=args.vec_env,
     )
     _algo_class(cfg.algo)
     path = train(cfg, resume=args.resume)

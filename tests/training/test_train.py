@@ -59,6 +59,20 @@ def test_tiny_train_then_resume_continues(tmp_path: Path):
     assert np.load(out / "eval" / "evaluations.npz")["timesteps"].size >= 1
 
 
+def test_vec_env_choice_reaches_training(tmp_path: Path):
+    hp = yaml.safe_load((HYPERPARAMS_DIR / "ppo.yml").read_text())
+    hp["UavSplinePlace-v0"].update(n_steps=64, batch_size=64, n_epochs=1,
+                                   env_kwargs={"bank_size": 2})
+    conf = tmp_path / "ppo.yml"
+    conf.write_text(yaml.safe_dump(hp))
+    out = tmp_path / "run"
+    assert main(["train", "--n-envs", "2", "--vec-env", "dummy", "--timesteps", "128",
+                 "--out", str(out), "--no-progress", "--eval-freq", "1000",
+                 "--eval-episodes", "1", "--hyperparams", str(conf)]) == 0
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["vec_env"] == "dummy" and cfg["n_envs"] == 2
+
+
 def test_train_rejects_bad_input(tmp_path, capsys):
     assert main(["train", "--env", "Nope-v0", "--out", str(tmp_path)]) == 2
     assert "Nope-v0" in capsys.readouterr().err
