@@ -216,20 +216,31 @@ PACKAGED_PLANS = Path(__file__).resolve().with_name("data") / "plans.npz"
 def _packaged_plans() -> dict[str, np.ndarray]:
     try:
         with np.load(PACKAGED_PLANS) as data:
-            return {k: np.asarray(data[k], dtype=float) for k in data.files}
-    except (OSError, ValueError) as exc:
+            keys, ends, points = data["keys"], data["ends"], data["points"]
+    except (OSError, ValueError, KeyError) as exc:
         logger.debug("no packaged plans (%s)", exc)
         return {}
+    starts = np.r_[0, ends[:-1]]
+    return {str(k): points[a:b] for k, a, b in zip(keys, starts, ends, strict=True)}
 
 
 def write_packaged_plans(scenarios, path: Path = PACKAGED_PLANS) -> int:
-    """Plan ``scenarios`` with the default config and store them as the packaged plans."""
+    """Plan ``scenarios`` with the default config and store them as the packaged plans.
+
+    One file of three arrays (a member per plan would make loading slow): ``keys`` (cache
+    keys), ``ends`` (cumulative waypoint counts) and ``points`` (all plans stacked, m).
+    """
     config = PlannerConfig()
     plans = {cache_key(s, config): plan_path(s, config) for s in scenarios}
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz")
     os.close(fd)
-    np.savez_compressed(tmp, **plans)
+    np.savez_compressed(
+        tmp,
+        keys=np.array(list(plans)),
+        ends=np.cumsum([len(v) for v in plans.values()]),
+        points=np.concatenate(list(plans.values())),
+    )
     os.replace(tmp, path)
     return len(plans)
 
@@ -866,7 +877,7 @@ def main() -> None:
 
     ap = argparse.ArgumentParser(description=main.__doc__)
     ap.add_argument("--package", action="store_true", required=True)
-    ap.add_argument("--train", type=int, default=2048, help="first N train-split seeds")
+    ap.add_argument("--train", type=int, default=4096, help="first N train-split seeds")
     ap.add_argument("--test", type=int, default=64, help="first N test-split seeds")
     args = ap.parse_args()
     seeds = list(TRAIN_SEEDS[: args.train]) + list(TEST_SEEDS[: args.test])
