@@ -1,14 +1,17 @@
 """Learned knot policies: a PPO policy trained on ``UavSplinePlace-v0`` as a solver.
 
-* ``ppo`` — the policy places every interior knot in one inference (the env's observation of
-  the problem, the saved ``VecNormalize`` statistics, deterministic action, the env's action
-  map :func:`~uav_spline_env.envs.uav_spline_place.knots_from_action`); control points by the
-  pinned least-squares fit.
-* ``ppo+refine`` — then the curvature-aware refinement (:func:`agents.refine.refine`). As in
+* ``ppo`` — the policy places every interior knot from one inference (the env's observation
+  of the problem, the saved ``VecNormalize`` statistics, the env's action map
+  :func:`~uav_spline_env.envs.uav_spline_place.knots_from_action`); control points by the
+  pinned least-squares fit. The policy is a Gaussian over placements: its mean and 63 draws
+  from it are scored in one batched fit-and-cost call and the lowest J is kept (sampling
+  decoding, as learned routing heuristics do). ``ppo-greedy`` is the mean action alone.
+* ``ppo+refine`` — ``ppo``'s knots, then the curvature-aware refinement
+  (:func:`agents.refine.refine`). As in
   ``ga+refine``, the chord-length knots are refined too and the better result kept (safe
   first), and if neither is safe the problem escalates to more control points with chord
   knots (the policy is trained for a fixed count).
-* ``ppo+ga`` — "PPO-guided knot search": the policy's knots seed a short GA (10 % of the
+* ``ppo+ga`` — "PPO-guided knot search": ``ppo``'s knots seed a short GA (10 % of the
   default budget: population 64, 10 generations).
 
 Compute time counts building the observation, inference, fitting and any search; not loading
@@ -50,11 +53,17 @@ __all__ = [
     "PPOGASolver",
     "PPORefineSolver",
     "PPOSolver",
+    "greedy_solver",
     "load_policy",
 ]
 
 #: The policy shipped with the project.
 DEFAULT_POLICY_DIR = Path(__file__).resolve().parent / "policies" / "ppo_place"
+
+#: Knot vectors ``ppo`` takes from the policy's distribution (the mean action included).
+DEFAULT_SAMPLES = 64
+#: Scale of the policy's standard deviation for those draws.
+DEFAULT_TEMPERATURE = 2.0
 
 #: The short GA of ``ppo+ga``: 10 % of the default 64 x 100 budget.
 GUIDED_GA = GAConfig(population=64, generations=10, stall_generations=10)
@@ -88,7 +97,24 @@ class KnotPolicy:
     path: Path
 
     def knots(self, problem: Problem) -> np.ndarray:
-        """Interior knots the policy places for ``problem``, shape ``(q,)``."""
+        """Interior knots the policy places for ``problem`` (its mean action), shape ``(q,)``."""
+        return self.sample_knots(problem, 1, np.random.default_rng(0))[0]
+
+    def sample_knots(
+        self, problem: Problem, n: int, rng: np.random.Generator, temperature: float = 1.0
+    ) -> np.ndarray:
+        """``n`` knot vectors from one inference: the mean action, then ``n - 1`` draws.
+
+        The policy is a diagonal Gaussian over actions; draws use its standard deviation
+        scaled by ``temperature`` and are clipped to [-1, 1], as the env clips them.
+
+        Returns
+        -------
+        ndarray, shape (n, q)
+            Repaired interior knots; row 0 is the deterministic (mean-action) placement.
+        """
+        import torch
+
         if problem.n_control != self.n_control:
             raise ValueError(
                 f"policy {self.path} places knots for {self.n_control} control points, "
@@ -98,8 +124,15 @@ class KnotPolicy:
         obs = observation(entry, observation_layout(problem.n_interior, self.n_bins))
         obs = np.clip((obs - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon),
                       -self.clip_obs, self.clip_obs)
-        action, _ = self.model.predict(obs.astype(np.float32), deterministic=True)
-        return knots_from_action(problem, action, self.alpha, base_knots=entry.chord_knots)
+        with torch.no_grad():
+            obs_t = torch.as_tensor(obs[None], dtype=torch.float32)
+            dist = self.model.policy.get_distribution(obs_t)
+            mean = dist.distribution.mean.numpy()[0].astype(float)
+            std = dist.distribution.stddev.numpy()[0].astype(float)
+        actions = np.repeat(mean[None], n, axis=0)
+        actions[1:] += temperature * std * rng.standard_normal((n - 1, mean.size))
+        np.clip(actions, -1.0, 1.0, out=actions)
+        return knots_from_action(problem, actions, self.alpha, base_knots=entry.chord_knots)
 
 
 @functools.lru_cache(maxsize=8)
@@ -136,26 +169,56 @@ def load_policy(model_dir: str | Path | None = None) -> KnotPolicy:
     n_control = int(env_kwargs.get("n_control", 14))
     n_bins = int(env_kwargs.get("n_bins", 16))
     alpha = float(env_kwargs.get("alpha", DEFAULT_ALPHA))
+    expected = max(s.stop for s in observation_layout(n_control - 4, n_bins).values())
+    if dim != expected:
+        raise SolverUnavailable(
+            f"policy {zip_path} observes {dim} entries, UavSplinePlace-v0 here has {expected} "
+            "(the observation changed since it was trained): retrain it"
+        )
     return KnotPolicy(model, np.asarray(mean, float), np.asarray(var, float), clip_obs, eps,
                       n_control, n_bins, alpha, folder)
 
 
 @dataclass(frozen=True)
 class PPOSolver:
-    """The policy's knots, control points by the pinned least-squares fit."""
+    """The policy's knots, control points by the pinned least-squares fit.
+
+    One inference gives the policy's action distribution; ``samples`` knot vectors are
+    taken from it (the mean action first, then draws at ``temperature`` times its standard
+    deviation, seeded by ``seed``), all fitted and scored in one batched call, and the one
+    with the lowest J is kept. ``samples=1`` is the deterministic policy alone (``ppo-greedy``).
+    """
 
     name: str = "ppo"
     model_dir: str | None = None
+    samples: int = DEFAULT_SAMPLES
+    temperature: float = DEFAULT_TEMPERATURE
     policy: KnotPolicy = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        if int(self.samples) < 1 or not self.temperature >= 0:
+            raise ValueError("samples must be >= 1 and temperature >= 0")
         object.__setattr__(self, "policy", load_policy(self.model_dir))
+
+    def best_knots(self, problem: Problem, rng: np.random.Generator) -> tuple[np.ndarray, int]:
+        """The lowest-J of the policy's ``samples`` knot vectors, and how many were scored."""
+        cand = self.policy.sample_knots(problem, int(self.samples), rng, self.temperature)
+        if len(cand) == 1:
+            return cand[0], 1
+        res, _ = problem.cost_of_knots(cand)
+        return cand[int(np.argmin(res.total))], len(cand)
 
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
-        spline = problem.spline_from_knots(self.policy.knots(problem))
+        knots, scored = self.best_knots(problem, np.random.default_rng(seed))
+        spline = problem.spline_from_knots(knots)
         elapsed = time.perf_counter() - t0
-        return make_solution(problem, self.name, spline, elapsed, 1, seed)
+        return make_solution(problem, self.name, spline, elapsed, scored, seed)
+
+
+def greedy_solver(**options: Any) -> PPOSolver:
+    """``ppo-greedy``: the deterministic policy alone (one knot vector, no sampling)."""
+    return PPOSolver(name="ppo-greedy", samples=1, **options)
 
 
 @dataclass(frozen=True)
@@ -168,18 +231,23 @@ class PPORefineSolver:
     include_chord: bool = True
     growth: float = 1.5
     max_growth: int = 2
-    policy: KnotPolicy = field(init=False, repr=False, compare=False)
+    samples: int = DEFAULT_SAMPLES
+    temperature: float = DEFAULT_TEMPERATURE
+    placer: PPOSolver = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "policy", load_policy(self.model_dir))
+        placer = PPOSolver(model_dir=self.model_dir, samples=self.samples,
+                           temperature=self.temperature)
+        object.__setattr__(self, "placer", placer)
 
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
-        starts = [self.policy.knots(problem)]
+        knots, scored = self.placer.best_knots(problem, np.random.default_rng(seed))
+        starts = [knots]
         if self.include_chord:
             starts.append(problem.chord_knots())
         results = [refine(problem, problem.spline_from_knots(k), self.config) for k in starts]
-        evaluations = len(starts) + sum(r.evaluations for r in results)
+        evaluations = scored + len(starts) - 1 + sum(r.evaluations for r in results)
         best = results[0]
         for r in results[1:]:
             best = r if better(r, best) else best
@@ -203,18 +271,22 @@ class PPOGASolver:
     name: str = "ppo+ga"
     model_dir: str | None = None
     ga: GAConfig = GUIDED_GA
-    policy: KnotPolicy = field(init=False, repr=False, compare=False)
+    samples: int = DEFAULT_SAMPLES
+    temperature: float = DEFAULT_TEMPERATURE
+    placer: PPOSolver = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "policy", load_policy(self.model_dir))
+        placer = PPOSolver(model_dir=self.model_dir, samples=self.samples,
+                           temperature=self.temperature)
+        object.__setattr__(self, "placer", placer)
 
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
         rng = np.random.default_rng(seed)
-        base = self.policy.knots(problem)
+        base, scored = self.placer.best_knots(problem, rng)
         init = initial_population(problem, self.ga.population, self.ga.init_scale, rng, base=base)
         res = run_ga(problem, self.ga, rng, initial=init)
         spline = problem.spline_from_knots(res.best)
         elapsed = time.perf_counter() - t0
-        return make_solution(problem, self.name, spline, elapsed, res.evaluations + 1, seed,
-                             res.history)
+        return make_solution(problem, self.name, spline, elapsed, res.evaluations + scored,
+                             seed, res.history)

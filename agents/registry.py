@@ -28,6 +28,7 @@ METHODS: dict[str, str] = {
     "cmaes": "agents.search:CMAESSolver",
     "random": "agents.search:RandomSearchSolver",
     "ppo": "agents.learned:PPOSolver",
+    "ppo-greedy": "agents.learned:greedy_solver",
     "ppo+refine": "agents.learned:PPORefineSolver",
     "ppo+ga": "agents.learned:PPOGASolver",
 }

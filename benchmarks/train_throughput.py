@@ -1,8 +1,10 @@
 """Environment steps per second inside SB3 ``learn`` (PPO, the project's hyperparameters).
 
-Measures, in the same run, the training setup of ``uav-spline train`` (``SubprocVecEnv`` with
-``n_envs`` workers, ``VecNormalize``) against the plain baseline of one environment in a
-``DummyVecEnv``, both with the hyperparameters of ``hyperparams/ppo.yml``. Planning is warmed
+Measures, in the same run, the training setups of ``uav-spline train`` (``SubprocVecEnv``
+with 2 workers, its default; 8 envs in one process, ``--n-envs 8 --vec-env dummy``, as the
+shipped policy was trained; 8 workers; all with ``VecNormalize``) against the plain baseline
+of one environment in a ``DummyVecEnv``, all with the hyperparameters of
+``hyperparams/ppo.yml``. Planning is warmed
 first so that only stepping and learning are timed.
 
 Run: ``python benchmarks/train_throughput.py [--env UavSplinePlace-v0] [--steps 8192]``
@@ -48,12 +50,12 @@ def main() -> None:
     args = ap.parse_args()
     hp = load_hyperparams("ppo", args.env)
     hp["env_kwargs"] = {**hp.get("env_kwargs", {}), "bank_size": args.bank_size}
-    n = int(hp.get("n_envs", 2))
     print(f"{args.env}: env steps/s inside PPO.learn ({args.steps} steps, "
           f"bank of {args.bank_size})")
     base = _rate(args.env, 1, args.steps, hp, subproc=False)
     print(f"  DummyVecEnv, 1 env (baseline)  {base:8.0f} steps/s")
-    for k, subproc in ((n, True), (8, False), (8, True)):
+    # uav-spline train's default (2 workers) and the shipped policy's setting (8, dummy).
+    for k, subproc in ((2, True), (8, False), (8, True)):
         rate = _rate(args.env, k, args.steps, hp, subproc=subproc)
         kind = "SubprocVecEnv" if subproc else "DummyVecEnv"
         print(f"  {kind}, {k} envs{' ' * (14 - len(kind))}{rate:8.0f} steps/s   x{rate / base:.2f}")

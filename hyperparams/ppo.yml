@@ -3,21 +3,22 @@
 #   python -m rl_zoo3.train --algo ppo --env UavSplinePlace-v0 --gym-packages uav_spline_env \
 #     --conf-file hyperparams/ppo.yml
 UavSplinePlace-v0:
-  n_envs: 2
-  n_timesteps: !!float 6e5
+  n_envs: 8
+  n_timesteps: !!float 1.6e6
   policy: 'MlpPolicy'
   # alpha 2.5: GA-optimised knot gaps differ from chord-length ones by up to e^2.5.
-  env_kwargs: {bank_size: 2048, alpha: 2.5}
+  # 4096 training scenarios (their plans ship in uav_spline_env/data/plans.npz).
+  env_kwargs: {bank_size: 4096, alpha: 2.5}
   normalize: "dict(norm_obs=True, norm_reward=False)"
-  n_steps: 1024
-  batch_size: 256
-  n_epochs: 5
+  n_steps: 512
+  batch_size: 512
+  n_epochs: 10
   gamma: 0.99
   gae_lambda: 0.95
   learning_rate: !!float 3e-4
   clip_range: 0.2
   ent_coef: 0.0
-  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
+  policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-1.0)"
 
 UavSpline-v0:
   n_envs: 2

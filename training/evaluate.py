@@ -1,10 +1,11 @@
 """Evaluate a trained knot policy: deterministic actions, saved normalisation, J and metrics.
 
 ``uav-spline evaluate --model DIR [--scenarios test|train|SUITE|DIR|FILE] [--n 32]`` runs the
-``ppo`` solver with the policy in ``DIR`` (training statistics frozen, no reward
-normalisation: the solver reads the saved observation statistics and acts
-deterministically) on each scenario and prints the same metrics as ``uav-spline compare``,
-with the chord-length baseline's J beside it. ``--csv FILE`` also writes the rows.
+policy in ``DIR`` (training statistics frozen, no reward normalisation: the solver reads the
+saved observation statistics) deterministically, its mean action, on each scenario and prints
+the same metrics as ``uav-spline compare``, with the chord-length baseline's J beside it.
+``--samples K`` scores ``K`` placements drawn from the policy instead, as the ``ppo`` method
+does. ``--csv FILE`` also writes the rows.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ def _scenarios(spec: str, n: int):
     return resolve_scenarios(spec)
 
 
-def evaluate_policy(model_dir: Path, scenarios) -> list[dict[str, object]]:
+def evaluate_policy(model_dir: Path, scenarios, samples: int = 1) -> list[dict[str, object]]:
     """One row per scenario: the policy's solution metrics and the chord baseline's J."""
     from agents.baselines import ChordSolver
     from agents.learned import PPOSolver
@@ -36,7 +37,7 @@ def evaluate_policy(model_dir: Path, scenarios) -> list[dict[str, object]]:
     from uav_spline_env.problem import Problem
 
     try:
-        solver = PPOSolver(model_dir=str(model_dir))
+        solver = PPOSolver(model_dir=str(model_dir), samples=samples)
     except SolverUnavailable as exc:
         raise InputError(f"--model: {exc}") from None
     chord = ChordSolver()
@@ -80,15 +81,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenarios", default="test",
                    help="test or train (the env's bank splits), a suite, a folder or a file")
     p.add_argument("--n", type=int, default=32, help="scenarios drawn from a split (default 32)")
+    p.add_argument("--samples", type=int, default=1,
+                   help="placements drawn from the policy, best kept (default 1: its mean)")
     p.add_argument("--csv", type=Path, default=None, help="also write the rows to this CSV")
 
 
 def run(args: argparse.Namespace) -> int:
     if not (args.model / "model.zip").exists() and not args.model.is_file():
         raise InputError(f"--model: no model.zip in {args.model}")
-    if args.n <= 0:
-        raise InputError("--n must be positive")
-    rows = evaluate_policy(args.model, _scenarios(args.scenarios, args.n))
+    if args.n <= 0 or args.samples <= 0:
+        raise InputError("--n and --samples must be positive")
+    rows = evaluate_policy(args.model, _scenarios(args.scenarios, args.n), args.samples)
     print(_format(rows))
     if args.csv is not None:
         from training.report import COLUMNS, write_rows

@@ -23,11 +23,23 @@ def test_shipped_policy_is_small_and_loads():
 
 
 def test_shipped_policy_beats_chord_on_the_test_split(test_problems):
-    ppo, chord = make_solver("ppo"), make_solver("chord")
+    # The deterministic policy alone, on scenarios it never trained on.
+    ppo, chord = make_solver("ppo-greedy"), make_solver("chord")
     ratios = np.array([ppo.solve(p).evaluation.total / chord.solve(p).evaluation.total
                        for p in test_problems])
     assert np.median(ratios) < 1.0
     assert np.exp(np.log(ratios).mean()) < 1.0  # geometric mean: better on the whole
+
+
+def test_sampling_keeps_the_best_placement(test_problems):
+    greedy, sampled = make_solver("ppo-greedy"), make_solver("ppo")
+    assert sampled.samples > 1 and greedy.samples == 1
+    for p in test_problems[:6]:
+        g, s = greedy.solve(p), sampled.solve(p, seed=3)
+        # The mean action is candidate 0, so sampling never loses to it.
+        assert s.evaluation.total <= g.evaluation.total * (1 + 1e-9)
+        assert s.evaluations == sampled.samples and g.evaluations == 1
+        np.testing.assert_array_equal(s.spline.knots, sampled.solve(p, seed=3).spline.knots)
 
 
 def test_policy_is_deterministic_and_knots_valid(test_problems):
@@ -39,7 +51,7 @@ def test_policy_is_deterministic_and_knots_valid(test_problems):
         assert np.all(gaps >= p.min_gap - 1e-12)
 
 
-@pytest.mark.parametrize("method", ["ppo", "ppo+refine", "ppo+ga"])
+@pytest.mark.parametrize("method", ["ppo", "ppo-greedy", "ppo+refine", "ppo+ga"])
 def test_learned_solutions_are_valid(test_problems, method):
     solver = make_solver(method)
     p = test_problems[0]

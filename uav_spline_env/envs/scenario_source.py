@@ -39,6 +39,7 @@ from uav_spline_env.scenarios import SUITES, TEST_SEEDS, TRAIN_SEEDS, paper_like
 from uav_spline_env.world import Scenario
 
 __all__ = [
+    "GAP_FEATURES",
     "N_BINS",
     "PATH_FEATURES",
     "SPLINE_FEATURES",
@@ -49,6 +50,7 @@ __all__ = [
     "as_scenario",
     "clear_cache",
     "cost_config_from",
+    "gap_features",
     "prepare",
     "prepare_problem",
 ]
@@ -65,6 +67,8 @@ N_BINS = 16
 PATH_FEATURES = ("turn", "density", "clearance")
 #: Per-bin features of the current spline, in column order.
 SPLINE_FEATURES = ("curvature", "clearance", "deviation")
+#: Per-knot-gap features of the raw path and a spline, in column order (:func:`gap_features`).
+GAP_FEATURES = ("turn", "raw_clearance", "curvature", "clearance", "deviation")
 
 #: Samples of the raw polyline per bin for its clearance feature.
 RAW_SAMPLES_PER_BIN = 8
@@ -163,6 +167,50 @@ def path_features(problem: Problem, n_bins: int = N_BINS) -> np.ndarray:
     return np.stack([turn, density, clearance], axis=-1)
 
 
+def gap_features(problem: Problem, knots: np.ndarray, result: CostResult) -> np.ndarray:
+    """Features of each knot gap of a spline, all in [-1, 1], shape ``(q + 1, 5)``.
+
+    The gaps are ``[0, t_1), [t_1, t_2), ..., [t_q, 1]`` of the interior ``knots``: exactly
+    the spans a knot-placement action rescales, so each row describes what one action entry
+    acts on. Columns (:data:`GAP_FEATURES`):
+
+    * ``turn`` — largest turning angle of a raw waypoint in the gap / pi.
+    * ``raw_clearance`` — ``tanh((d - buffer) / 50 m)``, ``d`` the least exact clearance of a
+      raw waypoint in the gap.
+    * ``curvature``, ``clearance``, ``deviation`` — as :class:`SplineFeaturizer`, over the
+      cost's samples (and waypoints) of the spline in the gap.
+
+    A gap with no waypoint or sample gets the neutral value (0, or tanh(1) for clearance).
+
+    Parameters
+    ----------
+    problem : Problem
+    knots : ndarray, shape (q,)
+        Interior knots of the spline that ``result`` scored.
+    result : CostResult
+        ``problem.cost(..., samples=True)`` of that one spline.
+    """
+    cfg = problem.cost_config
+    b, m = problem.scenario.buffer, cfg.clearance_margin_m
+    smp = result.samples
+    if smp is None:
+        raise ValueError("gap_features needs problem.cost(..., samples=True)")
+    q = len(knots)
+    out = np.zeros((q + 1, len(GAP_FEATURES)))
+    out[:, [1, 3]] = np.tanh(1.0)
+    gw = np.searchsorted(knots, problem.params, side="right")
+    gs = np.searchsorted(knots, problem.sample_params, side="right")
+    np.maximum.at(out[:, 0], gw, _turning_angles(problem.waypoints) / np.pi)
+    raw = problem.scenario.signed_distance(problem.waypoints)
+    np.minimum.at(out[:, 1], gw, np.tanh((np.minimum(raw, b + 1e3) - b) / RAW_CLEARANCE_SCALE_M))
+    kappa = smp["kappa"][0] / cfg.limits.kappa_max_per_m
+    np.maximum.at(out[:, 2], gs, np.tanh(np.sqrt(kappa)))
+    clear = np.tanh((np.minimum(smp["clearance"][0], b + m) - b) / m)
+    np.minimum.at(out[:, 3], gs, clear)
+    np.maximum.at(out[:, 4], gw, np.tanh(smp["residual"][0] / (3.0 * cfg.data_scale_m)))
+    return out
+
+
 class SplineFeaturizer:
     """Per-bin features of splines on one problem, for the observation.
 
@@ -216,15 +264,18 @@ class SplineFeaturizer:
         smp = result.samples
         if smp is None:
             raise ValueError("SplineFeaturizer needs problem.cost(..., samples=True)")
-        kmax = np.maximum.reduceat(smp["kappa"], self.starts, axis=-1)
-        curv = np.tanh(np.sqrt(kmax * self.inv_kappa))
+        kappa = smp["kappa"]
+        out = np.empty(kappa.shape[:-1] + (len(SPLINE_FEATURES), self.n_bins))
+        kmax = np.maximum.reduceat(kappa, self.starts, axis=-1)
+        np.tanh(np.sqrt(kmax * self.inv_kappa), out=out[..., 0, :])
         d = np.minimum(smp["clearance"], self.buffer + self.margin)
         dmin = np.minimum.reduceat(d, self.starts, axis=-1)
-        clear = np.tanh((dmin - self.buffer) / self.margin)
+        np.tanh((dmin - self.buffer) * (1.0 / self.margin), out=out[..., 1, :])
         dev = smp["residual"]
-        dev = np.concatenate([dev, np.zeros(dev.shape[:-1] + (1,))], axis=-1)  # padding slot
-        devmax = np.tanh(dev[..., self.table].max(axis=-1) * self.inv_data)
-        return np.stack([curv, clear, devmax], axis=-1)
+        padded = np.zeros(dev.shape[:-1] + (dev.shape[-1] + 1,))  # a 0 for the table's padding
+        padded[..., :-1] = dev
+        np.tanh(padded[..., self.table].max(axis=-1) * self.inv_data, out=out[..., 2, :])
+        return np.swapaxes(out, -1, -2)
 
 
 @dataclass(frozen=True, eq=False)
@@ -247,6 +298,8 @@ class PreparedScenario:
         :func:`path_features`.
     chord_features : ndarray, shape (n_bins, 3)
         :class:`SplineFeaturizer` of the chord fit.
+    chord_gap_features : ndarray, shape (q + 1, 5)
+        :func:`gap_features` of the chord fit.
     featurizer : SplineFeaturizer
     """
 
@@ -258,6 +311,7 @@ class PreparedScenario:
     terms0: dict[str, float]
     path_features: np.ndarray
     chord_features: np.ndarray
+    chord_gap_features: np.ndarray
     featurizer: SplineFeaturizer
 
     @property
@@ -285,7 +339,14 @@ def prepare_problem(problem: Problem, n_bins: int = N_BINS) -> PreparedScenario:
     if not (np.isfinite(j0) and j0 > 0):
         raise RuntimeError(f"{scenario.name}: chord fit has invalid cost J0={j0!r}")
     featurizer = SplineFeaturizer(problem, n_bins)
-    arrays = [knots, full, c, path_features(problem, n_bins), featurizer(res)[0]]
+    arrays = [
+        knots,
+        full,
+        c,
+        path_features(problem, n_bins),
+        featurizer(res)[0],
+        gap_features(problem, knots, res),
+    ]
     for a in arrays:
         a.setflags(write=False)
     return PreparedScenario(
@@ -297,6 +358,7 @@ def prepare_problem(problem: Problem, n_bins: int = N_BINS) -> PreparedScenario:
         terms0={t: float(res.terms[t][0]) for t in TERMS},
         path_features=arrays[3],
         chord_features=arrays[4],
+        chord_gap_features=arrays[5],
         featurizer=featurizer,
     )
 

@@ -14,6 +14,7 @@ from uav_spline_env.bspline import Spline
 from uav_spline_env.config import CostConfig
 from uav_spline_env.cost import TERMS
 from uav_spline_env.envs.scenario_source import (
+    GAP_FEATURES,
     N_BINS,
     PATH_FEATURES,
     SPLINE_FEATURES,
@@ -96,6 +97,7 @@ def observation_layout(n_interior: int, n_bins: int) -> dict[str, slice]:
         "knots": n_interior,
         "path": len(PATH_FEATURES) * n_bins,
         "spline": len(SPLINE_FEATURES) * n_bins,
+        "gaps": len(GAP_FEATURES) * (n_interior + 1),
         "global": 1 + len(TERMS),
     }
     layout, start = {}, 0
@@ -114,6 +116,7 @@ def observation(entry: PreparedScenario, layout: dict[str, slice]) -> np.ndarray
     obs[layout["knots"]] = 2.0 * entry.chord_knots - 1.0
     obs[layout["path"]] = entry.path_features.ravel()
     obs[layout["spline"]] = entry.chord_features.ravel()
+    obs[layout["gaps"]] = entry.chord_gap_features.ravel()
     glob = global_features(entry.j0, entry.j0, entry.terms0)
     obs[layout["global"]] = [glob[0]] + glob[2:]  # log J/J0 is always 0 here: left out
     return np.clip(obs, -1.0, 1.0, out=obs)
@@ -154,10 +157,14 @@ class UavSplinePlaceEnv(SplineEnvBase):
     | `spline` | 3 n_bins | chord fit per bin: ``curvature`` (tanh(sqrt(kappa /              |
     |          |          | kappa_limit))), ``clearance`` (tanh((min(d, b + m) - b) / m)),   |
     |          |          | ``deviation`` (tanh(max waypoint error / 3 data_scale_m))        |
+    | `gaps`   | 5 (q+1)  | per chord-knot gap (the spans the action rescales), gap-major:   |
+    |          |          | ``turn``, ``raw_clearance`` of the raw waypoints in it, and      |
+    |          |          | ``curvature``, ``clearance``, ``deviation`` of the chord fit     |
+    |          |          | there (:func:`~uav_spline_env.envs.scenario_source.gap_features`)|
     | `global` | 7        | tanh(log1p(J0) / 8), then tanh(log1p(term) / 2) of the chord fit |
     |          |          | for data, curvature, dynamics, length, knots, obstacle           |
 
-    With the defaults ``D = 10 + 48 + 48 + 7 = 113``. The observation returned with the final
+    With the defaults ``D = 10 + 48 + 48 + 55 + 7 = 168``. The observation returned with the final
     step is the same as the reset one (the scenario does not change).
 
     ## Rewards
@@ -191,7 +198,7 @@ class UavSplinePlaceEnv(SplineEnvBase):
     >>> env = gym.make("uav_spline_env:UavSplinePlace-v0", bank_size=4, alpha=1.0)
     >>> obs, info = env.reset(seed=0)
     >>> obs.shape
-    (113,)
+    (168,)
 
     ```
 

@@ -93,7 +93,7 @@ def test_spaces_and_layout(make_env) -> None:
     cp = make_env(IDS[0], action_mode="control_points", n_control=10).unwrapped
     assert cp.action_space.shape == (24,) and cp.observation_space.shape == (6 + 96 + 9 + 24,)
     place = make_env(IDS[1]).unwrapped
-    assert place.action_space.shape == (11,) and place.observation_space.shape == (113,)
+    assert place.action_space.shape == (11,) and place.observation_space.shape == (168,)
     for e in (env, both, cp, place):
         assert (e.action_space.low == -1).all() and (e.action_space.high == 1).all()
         assert (e.observation_space.low == -1).all() and (e.observation_space.high == 1).all()
