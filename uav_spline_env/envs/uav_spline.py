@@ -25,6 +25,7 @@ from uav_spline_env.envs.scenario_source import (
     ScenarioSource,
     cost_config_from,
 )
+from uav_spline_env.metrics import compute_metrics
 from uav_spline_env.problem import Problem
 
 __all__ = [
@@ -178,11 +179,11 @@ class SplineEnvBase(gym.Env[np.ndarray, np.ndarray], ABC):
             "scenario": self.entry.name,
         }
         if self.info_metrics == "always" or (final and self.info_metrics == "final"):
-            from uav_spline_env.evaluation import evaluate
-
-            ev = evaluate(self.entry.problem, self.current_spline())
-            info["metrics"] = ev.metrics.as_dict()
-            info["collision_free"] = bool(ev.collision_free)
+            # The metrics half of evaluate(): J and its terms are already known.
+            p = self.entry.problem
+            metrics = compute_metrics(p.scenario, self.current_spline(), p.cost_config.limits)
+            info["metrics"] = metrics.as_dict()
+            info["collision_free"] = bool(metrics.collision_free)
         return info
 
     # --- rendering -------------------------------------------------------------------------
@@ -340,7 +341,7 @@ class UavSplineEnv(SplineEnvBase):
     Every step: ``J``, ``J0``, ``terms`` (dict of the unweighted terms), ``scenario`` (name).
     With ``info_metrics="final"`` (default) the last step of an episode also carries the exact
     dense ``metrics`` (:class:`~uav_spline_env.metrics.Metrics` as a dict) and
-    ``collision_free`` from :func:`~uav_spline_env.evaluation.evaluate` (~20 ms, so not every
+    ``collision_free`` from :func:`~uav_spline_env.metrics.compute_metrics` (~2 ms, so not every
     step); ``"always"`` adds them to every step and reset, ``"never"`` to none.
 
     ## Arguments

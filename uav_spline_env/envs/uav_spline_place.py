@@ -187,8 +187,8 @@ class UavSplinePlaceEnv(SplineEnvBase):
 
     ``J``, ``J0``, ``terms``, ``scenario``, ``knots`` (the placed interior knots). With
     ``info_metrics="final"`` (or ``"always"``) also the exact dense ``metrics`` and
-    ``collision_free`` of the placed spline (:func:`~uav_spline_env.evaluation.evaluate`,
-    several ms). Every step of this env is final, so the default is ``"never"``: training
+    ``collision_free`` of the placed spline (:func:`~uav_spline_env.metrics.compute_metrics`,
+    ~2 ms). Every step of this env is final, so the default is ``"never"``: training
     throughput would otherwise be bounded by the dense evaluation.
 
     ## Arguments

@@ -53,7 +53,7 @@ class UavSplineVectorEnv(VectorEnv):
         Episode length (the single env's ``horizon``); ``gymnasium.make_vec`` passes the
         registration's 50.
     info_metrics : {"never", "final", "always"}
-        Default ``"never"``: the exact dense metrics cost ~20 ms per env.
+        Default ``"never"``: the exact dense metrics cost ~2 ms per env.
     **kwargs
         As :class:`~uav_spline_env.envs.uav_spline.UavSplineEnv`.
 
@@ -250,12 +250,14 @@ class UavSplineVectorEnv(VectorEnv):
             "_terms": m.copy(),
         }
         if self.info_metrics == "always" or (final and self.info_metrics == "final"):
-            from uav_spline_env.evaluation import evaluate
+            from uav_spline_env.metrics import compute_metrics
 
-            evs = [evaluate(self.entry.problem, s) for s in self.current_splines()]
-            infos["collision_free"] = np.array([ev.collision_free for ev in evs])
+            p = self.entry.problem
+            mets = [compute_metrics(p.scenario, s, p.cost_config.limits)
+                    for s in self.current_splines()]
+            infos["collision_free"] = np.array([mt.collision_free for mt in mets])
             infos["_collision_free"] = m.copy()
-            infos["metrics"] = np.array([ev.metrics.as_dict() for ev in evs], dtype=object)
+            infos["metrics"] = np.array([mt.as_dict() for mt in mets], dtype=object)
             infos["_metrics"] = m.copy()
         return infos
 
