@@ -3,7 +3,7 @@
 * ``ppo`` — the policy places every interior knot from one inference (the env's observation
   of the problem, the saved ``VecNormalize`` statistics, the env's action map
   :func:`~uav_spline_env.envs.uav_spline_place.knots_from_action`); control points by the
-  pinned least-squares fit. The policy is a Gaussian over placements: its mean and 63 draws
+  pinned least-squares fit. The policy is a Gaussian over placements: its mean and 47 draws
   from it are scored in one batched fit-and-cost call and the lowest J is kept (sampling
   decoding, as learned routing heuristics do). ``ppo-greedy`` is the mean action alone.
 * ``ppo+refine`` — ``ppo``'s knots, then the curvature-aware refinement
@@ -61,7 +61,7 @@ __all__ = [
 DEFAULT_POLICY_DIR = Path(__file__).resolve().parent / "policies" / "ppo_place"
 
 #: Knot vectors ``ppo`` takes from the policy's distribution (the mean action included).
-DEFAULT_SAMPLES = 64
+DEFAULT_SAMPLES = 48
 #: Scale of the policy's standard deviation for those draws.
 DEFAULT_TEMPERATURE = 2.0
 

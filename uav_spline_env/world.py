@@ -178,18 +178,24 @@ class ObstacleField:
             Columns are cylinders first, then boxes (``self.order`` maps them back).
         """
         p = np.asarray(points, dtype=float)
+        # One (..., n) array per coordinate: reductions over a trailing axis of 3 are slow.
+        x, y, z = (p[..., i, None] for i in range(3))
         out = []
         if self.n_cylinders:
-            dxy = p[..., None, :2] - self.cyl_xy
-            dr = np.sqrt(dxy[..., 0] ** 2 + dxy[..., 1] ** 2) - self.cyl_r
-            dz = np.abs(p[..., None, 2] - self.cyl_zc) - self.cyl_hz
-            outside = np.sqrt(np.maximum(dr, 0.0) ** 2 + np.maximum(dz, 0.0) ** 2)
+            dx, dy = x - self.cyl_xy[:, 0], y - self.cyl_xy[:, 1]
+            dr = np.sqrt(dx * dx + dy * dy) - self.cyl_r
+            dz = np.abs(z - self.cyl_zc) - self.cyl_hz
+            a, b = np.maximum(dr, 0.0), np.maximum(dz, 0.0)
+            outside = np.sqrt(a * a + b * b)
             out.append(outside + np.minimum(np.maximum(dr, dz), 0.0))
         if self.n_boxes:
-            q = np.abs(p[..., None, :] - self.box_c) - self.box_h
-            qp = np.maximum(q, 0.0)
-            outside = np.sqrt((qp * qp).sum(axis=-1))
-            out.append(outside + np.minimum(q.max(axis=-1), 0.0))
+            c, h = self.box_c, self.box_h
+            qx = np.abs(x - c[:, 0]) - h[:, 0]
+            qy = np.abs(y - c[:, 1]) - h[:, 1]
+            qz = np.abs(z - c[:, 2]) - h[:, 2]
+            ex, ey, ez = np.maximum(qx, 0.0), np.maximum(qy, 0.0), np.maximum(qz, 0.0)
+            outside = np.sqrt(ex * ex + ey * ey + ez * ez)
+            out.append(outside + np.minimum(np.maximum(np.maximum(qx, qy), qz), 0.0))
         if not out:
             return np.full(p.shape[:-1] + (0,), np.inf)
         return out[0] if len(out) == 1 else np.concatenate(out, axis=-1)
