@@ -57,6 +57,19 @@ def test_batched_basis_and_evaluation_match_scipy():
         np.testing.assert_allclose(single[d], ev[d][3], atol=1e-9 * np.abs(single[d]).max())
 
 
+@pytest.mark.parametrize("degree", [1, 3])
+def test_single_spline_at_many_points_matches_scipy(degree):
+    # Above _SCIPY_MAX_POINTS one spline goes through Horner on per-span Taylor coefficients.
+    rng = np.random.default_rng(degree)
+    t = _random_knots(rng, 1, 12, degree)[0]
+    c = rng.normal(size=(len(t) - degree - 1, 3)) * 500
+    u = np.r_[np.linspace(0, 1, 4097), t[degree + 1 : -degree - 1]]  # knots included
+    ref = BSpline(t, c, degree)
+    for d, got in enumerate(evaluate_batch(t, c, u, degree, min(2, degree))):
+        want = ref(u, nu=d)
+        np.testing.assert_allclose(got, want, atol=1e-10 * np.abs(want).max())
+
+
 def test_spline_call_and_to_scipy():
     rng = np.random.default_rng(3)
     t = _random_knots(rng, 1, 6)[0]
