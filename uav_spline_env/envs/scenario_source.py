@@ -75,8 +75,10 @@ RAW_SAMPLES_PER_BIN = 8
 #: Clearance (beyond the buffer) that maps to tanh(1) in the raw-path clearance feature, m.
 RAW_CLEARANCE_SCALE_M = 50.0
 
-#: Most prepared scenarios kept in the process-wide cache.
-CACHE_SIZE = 512
+#: Most prepared scenarios kept in the process-wide cache (~70 kB each). Large enough for
+#: the shipped training bank, so envs stepped in one process (``DummyVecEnv``) share every
+#: entry instead of each preparing and holding its own.
+CACHE_SIZE = 8192
 
 _SPLITS = {"train": TRAIN_SEEDS, "test": TEST_SEEDS}
 
