@@ -44,7 +44,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from cost_eval import straightforward_cost  # noqa: E402
 
 from uav_spline_env.envs.scenario_source import prepare
-from uav_spline_env.evaluation import evaluate
+from uav_spline_env.metrics import compute_metrics
 from uav_spline_env.problem import Problem
 from uav_spline_env.scenarios import paper_like
 
@@ -231,7 +231,10 @@ def main() -> None:
         ),
         "observation spline features": per_call(lambda k, s: entry.featurizer(sampled)),
     }
-    t_eval = _best(lambda: _timed(lambda: evaluate(p, visited[-1])), args.repeats)
+    limits = p.cost_config.limits
+    t_eval = _best(
+        lambda: _timed(lambda: compute_metrics(p.scenario, visited[-1], limits)), args.repeats
+    )
 
     print()
     print(f"{'what':58s} {'steps/s':>10s} {'x ref':>7s}")
@@ -242,7 +245,7 @@ def main() -> None:
     print("UavSpline-v0 knots step, isolated parts (us per call):")
     for name, us in parts.items():
         print(f"  {name:32s} {us:8.1f}")
-    print(f"  {'evaluate() (final step only)':32s} {1e6 * t_eval:8.1f}")
+    print(f"  {'compute_metrics (final step only)':32s} {1e6 * t_eval:8.1f}")
     headline = dict(rows)["UavSpline-v0 knots (info_metrics=final)"]
     print(
         f"UavSpline-v0 (default kwargs) / straightforward: {headline / ref_rate:.2f}x "
