@@ -96,10 +96,6 @@ class KnotPolicy:
     alpha: float
     path: Path
 
-    def knots(self, problem: Problem) -> np.ndarray:
-        """Interior knots the policy places for ``problem`` (its mean action), shape ``(q,)``."""
-        return self.sample_knots(problem, 1, np.random.default_rng(0))[0]
-
     def sample_knots(
         self, problem: Problem, n: int, rng: np.random.Generator, temperature: float = 1.0
     ) -> np.ndarray:

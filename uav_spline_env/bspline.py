@@ -496,7 +496,7 @@ def fit_control_points(
     A = BtB + lam * _second_difference_gram(n)
     rhs = Bt @ y
     if not pin_ends:
-        c = np.linalg.solve(A, rhs)
+        c = _solve_spd(A, rhs)
     else:
         # Move the known end columns to the right-hand side and solve for the interior.
         c = np.empty((P, n, 3))
