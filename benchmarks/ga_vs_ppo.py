@@ -3,7 +3,9 @@
 For each scenario set, every method is run on the same problems and compared with ``ga``:
 the median of J(method) / J(ga), the median of time(ga) / time(method), the collision-free
 rate and the mean J. The train-versus-test gap of the policy is the difference of its median
-J ratio on the two splits. Also draws the training curve of the shipped policy
+J ratio on the two splits. Then the compute frontier on the test split: the GA cut short after
+``g`` generations, ``ppo`` with ``K`` samples and ``ppo+ga`` with ``g`` generations, each as
+J / J(full ga) against its share of the full GA's time and evaluations. Also draws the training curve of the shipped policy
 (``agents/policies/ppo_place/evaluations.npz``) to ``--figure``.
 
 Run: ``python benchmarks/ga_vs_ppo.py [--n-test 16] [--n-train 8] [--figure FILE.png]``
@@ -17,7 +19,8 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from agents.learned import DEFAULT_POLICY_DIR
+from agents.ga import GAConfig, GASolver
+from agents.learned import DEFAULT_POLICY_DIR, PPOGASolver, PPOSolver
 from agents.registry import make_solver
 from uav_spline_env.problem import Problem
 from uav_spline_env.scenarios import bank, suite
@@ -43,6 +46,34 @@ def run_set(name: str, scenarios, solvers) -> dict[str, dict[str, np.ndarray]]:
         print(f"{m:12s} {np.median(d['J'] / ga['J']):14.3f} {np.median(ga['t'] / d['t']):14.1f} "
               f"{d['free'].mean():15.2f} {d['J'].mean():9.2f} {d['t'].mean():12.4f}")
     return res
+
+
+def frontier(scenarios) -> None:
+    """J and compute of shortened searches and of the policy, against the full GA."""
+    solvers = {"ga": GASolver()}
+    for g in (5, 10, 20, 50):
+        solvers[f"ga, {g} generations"] = GASolver(config=GAConfig(generations=g))
+    for k in (1, 16, 48, 128):
+        solvers[f"ppo, {k} samples"] = PPOSolver(samples=k)
+    for g in (2, 5, 10, 20):
+        cfg = GAConfig(population=64, generations=g, stall_generations=g)
+        solvers[f"ppo+ga, {g} generations"] = PPOGASolver(ga=cfg)
+    rows: dict[str, dict[str, list]] = {m: {"J": [], "t": [], "n": []} for m in solvers}
+    for sc in scenarios:
+        problem = Problem.from_scenario(sc)
+        for m, solver in solvers.items():
+            sol = solver.solve(problem, seed=0)
+            rows[m]["J"].append(sol.evaluation.total)
+            rows[m]["t"].append(sol.compute_time_s)
+            rows[m]["n"].append(sol.evaluations)
+    ga = {k: np.asarray(v, dtype=float) for k, v in rows.pop("ga").items()}
+    print(f"\ncompute frontier, test split ({len(scenarios)} scenarios; against the full ga)")
+    print(f"{'method':26s} {'median J/J_ga':>14s} {'median t/t_ga':>14s} {'evaluations':>12s}")
+    for m, d in rows.items():
+        J, t, n = (np.asarray(d[k], dtype=float) for k in ("J", "t", "n"))
+        print(f"{m:26s} {np.median(J / ga['J']):14.3f} {np.median(t / ga['t']):14.4f} "
+              f"{np.mean(n):12.0f}")
+    print(f"{'ga (full)':26s} {1.0:14.3f} {1.0:14.4f} {ga['n'].mean():12.0f}")
 
 
 def training_curve(figure: Path) -> None:
@@ -80,6 +111,7 @@ def main() -> None:
     gap = np.median(test["ppo"]["J"] / test["ga"]["J"]) - np.median(
         train["ppo"]["J"] / train["ga"]["J"])
     print(f"\nppo train-vs-test gap (median J/J_ga, test - train): {gap:+.3f}")
+    frontier(bank("test", args.n_test))
     if (DEFAULT_POLICY_DIR / "evaluations.npz").exists():
         training_curve(args.figure)
 
