@@ -5,8 +5,9 @@ the median of J(method) / J(ga), the median of time(ga) / time(method), the coll
 rate and the mean J. The train-versus-test gap of the policy is the difference of its median
 J ratio on the two splits. Then the compute frontier on the test split: the GA cut short after
 ``g`` generations, ``ppo`` with ``K`` samples and ``ppo+ga`` with ``g`` generations, each as
-J / J(full ga) against its share of the full GA's time and evaluations. Also draws the training curve of the shipped policy
-(``agents/policies/ppo_place/evaluations.npz``) to ``--figure``.
+J / J(full ga) against its share of the full GA's time and evaluations. Also draws the
+training curve of the shipped policy (``agents/policies/ppo_place/evaluations.npz``) to
+``--figure``.
 
 Run: ``python benchmarks/ga_vs_ppo.py [--n-test 16] [--n-train 8] [--figure FILE.png]``
 """
