@@ -13,12 +13,16 @@
   knots (the policy is trained for a fixed count).
 * ``ppo+ga`` — "PPO-guided knot search": ``ppo``'s knots seed a short GA (10 % of the
   default budget: population 64, 10 generations).
+* ``ppo-refine-env`` — a closed-loop policy trained on ``UavSpline-v0``: from the chord-length
+  knots it moves the knots for the env's episode (50 steps), seeing the current spline's
+  curvature and clearance after every step; the lowest-J spline of the episode is kept.
 
 Compute time counts building the observation, inference, fitting and any search; not loading
 the model (done once, when the solver is built).
 
-The shipped policy lives in ``agents/policies/ppo_place/`` (``model.zip``,
-``vecnormalize.pkl``, ``config.json``), trained by ``uav-spline train`` (see the README).
+The shipped policies live in ``agents/policies/ppo_place/`` and
+``agents/policies/ppo_refine_env/`` (``model.zip``, ``vecnormalize.pkl``, ``config.json``),
+trained by ``uav-spline train`` (see the README).
 """
 
 from __future__ import annotations
@@ -38,6 +42,7 @@ from agents.refine import RefineConfig, better, escalation, refine
 from agents.registry import SolverUnavailable
 from agents.solver import make_solution
 from uav_spline_env.envs.scenario_source import prepare_problem
+from uav_spline_env.envs.uav_spline import UavSplineEnv
 from uav_spline_env.envs.uav_spline_place import (
     DEFAULT_ALPHA,
     knots_from_action,
@@ -51,14 +56,17 @@ __all__ = [
     "DEFAULT_POLICY_DIR",
     "KnotPolicy",
     "PPOGASolver",
+    "PPORefineEnvSolver",
     "PPORefineSolver",
     "PPOSolver",
     "greedy_solver",
     "load_policy",
+    "numpy_actor",
 ]
 
-#: The policy shipped with the project.
+#: The policies shipped with the project: knot placement, and closed-loop knot refinement.
 DEFAULT_POLICY_DIR = Path(__file__).resolve().parent / "policies" / "ppo_place"
+DEFAULT_REFINE_POLICY_DIR = Path(__file__).resolve().parent / "policies" / "ppo_refine_env"
 
 #: Knot vectors ``ppo`` takes from the policy's distribution (the mean action included).
 DEFAULT_SAMPLES = 48
@@ -82,8 +90,12 @@ class KnotPolicy:
     n_control, n_bins : int
         Env settings the policy was trained with.
     alpha : float
-        Residual log-scale of the action map.
+        Residual log-scale of the action map (``UavSplinePlace-v0``).
     path : Path
+    env_id : str
+        The env it was trained on.
+    env_kwargs : dict
+        Its ``env_kwargs`` (from ``config.json``).
     """
 
     model: Any
@@ -95,6 +107,45 @@ class KnotPolicy:
     n_bins: int
     alpha: float
     path: Path
+    env_id: str = "UavSplinePlace-v0"
+    env_kwargs: dict = field(default_factory=dict)
+
+    actor: tuple | None = None
+
+    def action_distribution(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and standard deviation of the policy's Gaussian at one raw observation.
+
+        Parameters
+        ----------
+        obs : ndarray, shape (D,)
+            The env's observation (normalised here with the saved statistics).
+
+        Returns
+        -------
+        mean, std : ndarray, shape (A,)
+            Before the env's clipping to [-1, 1].
+        """
+        obs = np.clip((obs - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon),
+                      -self.clip_obs, self.clip_obs)
+        if self.actor is not None:
+            # The MLP in numpy: a few small matmuls, free of torch's per-call and threading
+            # overhead (which dominate at batch size 1).
+            layers, log_std = self.actor
+            x = obs
+            for weight, bias, act in layers:
+                x = weight @ x + bias
+                if act is not None:
+                    x = act(x)
+            return x, np.exp(log_std)
+        import torch
+
+        with torch.no_grad():
+            dist = self.model.policy.get_distribution(
+                torch.as_tensor(obs[None], dtype=torch.float32)
+            )
+            mean = dist.distribution.mean.numpy()[0].astype(float)
+            std = dist.distribution.stddev.numpy()[0].astype(float)
+        return mean, std
 
     def sample_knots(
         self, problem: Problem, n: int, rng: np.random.Generator, temperature: float = 1.0
@@ -109,8 +160,6 @@ class KnotPolicy:
         ndarray, shape (n, q)
             Repaired interior knots; row 0 is the deterministic (mean-action) placement.
         """
-        import torch
-
         if problem.n_control != self.n_control:
             raise ValueError(
                 f"policy {self.path} places knots for {self.n_control} control points, "
@@ -118,17 +167,42 @@ class KnotPolicy:
             )
         entry = prepare_problem(problem, self.n_bins)
         obs = observation(entry, observation_layout(problem.n_interior, self.n_bins))
-        obs = np.clip((obs - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon),
-                      -self.clip_obs, self.clip_obs)
-        with torch.no_grad():
-            obs_t = torch.as_tensor(obs[None], dtype=torch.float32)
-            dist = self.model.policy.get_distribution(obs_t)
-            mean = dist.distribution.mean.numpy()[0].astype(float)
-            std = dist.distribution.stddev.numpy()[0].astype(float)
+        mean, std = self.action_distribution(obs)
         actions = np.repeat(mean[None], n, axis=0)
         actions[1:] += temperature * std * rng.standard_normal((n - 1, mean.size))
         np.clip(actions, -1.0, 1.0, out=actions)
         return knots_from_action(problem, actions, self.alpha, base_knots=entry.chord_knots)
+
+
+def numpy_actor(policy: Any) -> tuple | None:
+    """The actor of an SB3 ``MlpPolicy`` as float64 numpy layers, or None for other policies.
+
+    Returns
+    -------
+    (layers, log_std) or None
+        ``layers`` is a tuple of ``(weight (out, in), bias (out,), activation or None)``;
+        ``log_std`` the Gaussian's state-independent log standard deviation, shape (A,).
+    """
+    import torch
+    from stable_baselines3.common.distributions import DiagGaussianDistribution
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    activations = {torch.nn.Tanh: np.tanh, torch.nn.ReLU: lambda x: np.maximum(x, 0.0)}
+    if not (isinstance(policy.action_dist, DiagGaussianDistribution)
+            and isinstance(policy.pi_features_extractor, FlattenExtractor)):
+        return None
+    modules = [*policy.mlp_extractor.policy_net, policy.action_net]
+    layers: list = []
+    for m in modules:
+        if isinstance(m, torch.nn.Linear):
+            w = m.weight.detach().cpu().numpy().astype(float)
+            layers.append([w, m.bias.detach().cpu().numpy().astype(float), None])
+        elif type(m) in activations and layers and layers[-1][2] is None:
+            layers[-1][2] = activations[type(m)]
+        else:
+            return None
+    log_std = policy.log_std.detach().cpu().numpy().astype(float)
+    return tuple(tuple(layer) for layer in layers), log_std
 
 
 @functools.lru_cache(maxsize=8)
@@ -138,8 +212,11 @@ def load_policy(model_dir: str | Path | None = None) -> KnotPolicy:
     Raises
     ------
     SolverUnavailable
-        When the folder has no ``model.zip``.
+        When the folder has no ``model.zip``, or the policy observes another observation size
+        than its env has now (trained before the observation changed).
     """
+    import gymnasium
+
     path = Path(model_dir) if model_dir is not None else DEFAULT_POLICY_DIR
     zip_path = path / "model.zip" if path.is_dir() else path
     folder = zip_path.parent
@@ -157,22 +234,25 @@ def load_policy(model_dir: str | Path | None = None) -> KnotPolicy:
         if norm.norm_obs:
             mean, var = norm.obs_rms.mean, norm.obs_rms.var
             clip_obs, eps = float(norm.clip_obs), float(norm.epsilon)
-    env_kwargs: dict[str, Any] = {}
+    env_id, env_kwargs = "UavSplinePlace-v0", {}
     cfg_path = folder / "config.json"
     if cfg_path.exists():
         cfg = json.loads(cfg_path.read_text())
+        env_id = str(cfg.get("env_id", env_id))
         env_kwargs = dict(cfg.get("hyperparams", {}).get("env_kwargs", {}) or {})
     n_control = int(env_kwargs.get("n_control", 14))
     n_bins = int(env_kwargs.get("n_bins", 16))
     alpha = float(env_kwargs.get("alpha", DEFAULT_ALPHA))
-    expected = max(s.stop for s in observation_layout(n_control - 4, n_bins).values())
+    space = gymnasium.spec(env_id).make(**env_kwargs).observation_space  # builds no scenario
+    expected = int(np.prod(space.shape))
     if dim != expected:
         raise SolverUnavailable(
-            f"policy {zip_path} observes {dim} entries, UavSplinePlace-v0 here has {expected} "
+            f"policy {zip_path} observes {dim} entries, {env_id} here has {expected} "
             "(the observation changed since it was trained): retrain it"
         )
     return KnotPolicy(model, np.asarray(mean, float), np.asarray(var, float), clip_obs, eps,
-                      n_control, n_bins, alpha, folder)
+                      n_control, n_bins, alpha, folder, env_id, env_kwargs,
+                      numpy_actor(model.policy))
 
 
 @dataclass(frozen=True)
@@ -286,3 +366,47 @@ class PPOGASolver:
         elapsed = time.perf_counter() - t0
         return make_solution(problem, self.name, spline, elapsed, res.evaluations + scored,
                              seed, res.history)
+
+
+@dataclass(frozen=True)
+class PPORefineEnvSolver:
+    """A closed-loop ``UavSpline-v0`` policy rolled out for its episode from the chord knots.
+
+    The deterministic policy (its mean action) acts on the env for the env's horizon; the
+    env's J after every step decides, and the lowest-J spline of the episode (the chord fit
+    included) is the solution. One J evaluation per step.
+    """
+
+    name: str = "ppo-refine-env"
+    model_dir: str | None = None
+    policy: KnotPolicy = field(init=False, repr=False, compare=False)
+    env: UavSplineEnv = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        policy = load_policy(self.model_dir or DEFAULT_REFINE_POLICY_DIR)
+        if policy.env_id != "UavSpline-v0":
+            raise SolverUnavailable(
+                f"policy {policy.path} was trained on {policy.env_id}, not UavSpline-v0"
+            )
+        env_kwargs = {k: v for k, v in policy.env_kwargs.items()
+                      if k not in ("split", "bank_size", "scenarios")}
+        object.__setattr__(self, "policy", policy)
+        object.__setattr__(self, "env", UavSplineEnv(**env_kwargs, info_metrics="never"))
+
+    def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
+        t0 = time.perf_counter()
+        env = self.env
+        obs, info = env.reset(seed=seed, options={"problem": problem})
+        best, best_j, history = env.current_spline(), info["J"], [info["J"]]
+        for _ in range(env.horizon):
+            action, _ = self.policy.action_distribution(obs)
+            obs, _, terminated, truncated, info = env.step(action)
+            if info["J"] < best_j:
+                best, best_j = env.current_spline(), info["J"]
+            history.append(best_j)
+            if terminated or truncated:
+                break
+        elapsed = time.perf_counter() - t0
+        return make_solution(problem, self.name, best, elapsed, len(history), seed,
+                             tuple(history))
+

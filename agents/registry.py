@@ -31,6 +31,7 @@ METHODS: dict[str, str] = {
     "ppo-greedy": "agents.learned:greedy_solver",
     "ppo+refine": "agents.learned:PPORefineSolver",
     "ppo+ga": "agents.learned:PPOGASolver",
+    "ppo-refine-env": "agents.learned:PPORefineEnvSolver",
 }
 
 

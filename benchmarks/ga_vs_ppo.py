@@ -26,7 +26,9 @@ from agents.registry import make_solver
 from uav_spline_env.problem import Problem
 from uav_spline_env.scenarios import bank, suite
 
-METHODS = ("ga", "ga+refine", "ppo-greedy", "ppo", "ppo+refine", "ppo+ga", "chord")
+METHODS = (
+    "ga", "ga+refine", "ppo-greedy", "ppo", "ppo+refine", "ppo+ga", "ppo-refine-env", "chord"
+)
 
 
 def run_set(name: str, scenarios, solvers) -> dict[str, dict[str, np.ndarray]]:

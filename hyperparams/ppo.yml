@@ -21,16 +21,18 @@ UavSplinePlace-v0:
   policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-1.0)"
 
 UavSpline-v0:
-  n_envs: 2
-  n_timesteps: !!float 2e5
+  # The closed-loop knot refiner of `ppo-refine-env` (agents/policies/ppo_refine_env/).
+  n_envs: 8
+  n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
+  env_kwargs: {bank_size: 4096}
   normalize: "dict(norm_obs=True, norm_reward=True)"
-  n_steps: 512
-  batch_size: 128
+  n_steps: 256
+  batch_size: 256
   n_epochs: 10
   gamma: 0.98
   gae_lambda: 0.95
   learning_rate: !!float 3e-4
   clip_range: 0.2
   ent_coef: 0.0
-  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
+  policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-1.0)"

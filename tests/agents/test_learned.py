@@ -1,10 +1,18 @@
 """The shipped PPO knot policy and the learned solvers."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from agents.learned import DEFAULT_POLICY_DIR, PPOSolver, load_policy
-from agents.registry import make_solver
+from agents.learned import (
+    DEFAULT_POLICY_DIR,
+    DEFAULT_REFINE_POLICY_DIR,
+    PPORefineEnvSolver,
+    PPOSolver,
+    load_policy,
+)
+from agents.registry import SolverUnavailable, make_solver
 from uav_spline_env.problem import Problem
 from uav_spline_env.scenarios import bank
 
@@ -51,7 +59,41 @@ def test_policy_is_deterministic_and_knots_valid(test_problems):
         assert np.all(gaps >= p.min_gap - 1e-12)
 
 
-@pytest.mark.parametrize("method", ["ppo", "ppo-greedy", "ppo+refine", "ppo+ga"])
+@pytest.mark.parametrize("model_dir", [DEFAULT_POLICY_DIR, DEFAULT_REFINE_POLICY_DIR])
+def test_numpy_actor_matches_torch(model_dir):
+    policy = load_policy(model_dir)
+    assert policy.actor is not None  # both shipped policies are plain MLPs
+    with_torch = dataclasses.replace(policy, actor=None)
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        obs = rng.uniform(-1, 1, policy.obs_mean.shape).astype(np.float32)
+        mean, std = policy.action_distribution(obs)
+        ref_mean, ref_std = with_torch.action_distribution(obs)
+        np.testing.assert_allclose(mean, ref_mean, atol=1e-5)
+        np.testing.assert_allclose(std, ref_std, rtol=1e-6)
+
+
+def test_refine_env_policy_improves_on_chord_and_is_deterministic(test_problems):
+    solver, chord = PPORefineEnvSolver(), make_solver("chord")
+    ratios = []
+    for p in test_problems[:6]:
+        a, b = solver.solve(p), solver.solve(p)
+        np.testing.assert_array_equal(a.spline.knots, b.spline.knots)
+        assert a.evaluations == solver.env.horizon + 1
+        # The chord fit is the episode's start, so the best spline is never worse.
+        ratios.append(a.evaluation.total / chord.solve(p).evaluation.total)
+    assert max(ratios) <= 1 + 1e-9
+    assert np.median(ratios) < 1.0
+
+
+def test_refine_env_refuses_a_placement_policy():
+    with pytest.raises(SolverUnavailable, match="UavSpline-v0"):
+        PPORefineEnvSolver(model_dir=str(DEFAULT_POLICY_DIR))
+
+
+@pytest.mark.parametrize(
+    "method", ["ppo", "ppo-greedy", "ppo+refine", "ppo+ga", "ppo-refine-env"]
+)
 def test_learned_solutions_are_valid(test_problems, method):
     solver = make_solver(method)
     p = test_problems[0]

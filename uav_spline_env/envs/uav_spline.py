@@ -24,6 +24,7 @@ from uav_spline_env.envs.scenario_source import (
     ScenarioLike,
     ScenarioSource,
     cost_config_from,
+    prepare_problem,
 )
 from uav_spline_env.metrics import compute_metrics
 from uav_spline_env.problem import Problem
@@ -140,17 +141,30 @@ class SplineEnvBase(gym.Env[np.ndarray, np.ndarray], ABC):
     # --- scenario selection ----------------------------------------------------------------
 
     def _select(self, options: dict[str, Any] | None) -> PreparedScenario:
-        """The episode's scenario: ``options["scenario"]``, ``options["index"]`` or a draw."""
+        """The episode's scenario: ``options["scenario"]``, ``["problem"]``, ``["index"]`` or a
+        draw."""
         options = dict(options or {})
-        scenario = options.pop("scenario", None)
-        index = options.pop("index", None)
+        given = {k: options.pop(k) for k in ("scenario", "problem", "index") if k in options}
         if options:
-            raise ValueError(f"unknown reset option(s) {sorted(options)}; use 'scenario', 'index'")
-        if scenario is not None and index is not None:
-            raise ValueError("give reset option 'scenario' or 'index', not both")
-        if scenario is not None:
-            return self.source.prepare(scenario)
-        if index is not None:
+            raise ValueError(
+                f"unknown reset option(s) {sorted(options)}; use 'scenario', 'problem', 'index'"
+            )
+        if len(given) > 1:
+            raise ValueError(f"give one of the reset options {sorted(given)}, not several")
+        if "scenario" in given:
+            return self.source.prepare(given["scenario"])
+        if "problem" in given:
+            problem = given["problem"]
+            if not isinstance(problem, Problem):
+                raise ValueError(f"reset option 'problem' must be a Problem, got {problem!r}")
+            if problem.n_control != self.n_control:
+                raise ValueError(
+                    f"reset option 'problem' has {problem.n_control} control points, "
+                    f"the env {self.n_control}"
+                )
+            return prepare_problem(problem, self.n_bins)
+        if "index" in given:
+            index = given["index"]
             if not 0 <= int(index) < len(self.source):
                 raise ValueError(f"index must be in 0..{len(self.source) - 1}, got {index!r}")
             return self.source[int(index)]
@@ -326,7 +340,9 @@ class UavSplineEnv(SplineEnvBase):
     first ``bank_size`` ``paper_like`` seeds of the ``split``); knots are the chord-length knots
     (``problem.chord_knots()``), control points their pinned fit, offsets zero.
     ``reset(options={"scenario": s})`` uses ``s`` (a ``Scenario``, scenario dict or file path)
-    for that episode, ``options={"index": i}`` bank entry ``i``.
+    for that episode, ``options={"problem": p}`` a ready :class:`~uav_spline_env.problem.Problem`
+    with its own settings (same ``n_control``; not cached), ``options={"index": i}`` bank
+    entry ``i``.
 
     ## Episode End
 

@@ -177,7 +177,8 @@ class UavSplinePlaceEnv(SplineEnvBase):
     ## Starting State
 
     A scenario drawn uniformly from the bank with the env's ``np_random`` (as in
-    ``UavSpline-v0``), or ``reset(options={"scenario": s})`` / ``options={"index": i}``.
+    ``UavSpline-v0``), or ``reset(options={"scenario": s})`` / ``{"problem": p}`` /
+    ``{"index": i}``.
 
     ## Episode End
 

@@ -15,6 +15,7 @@ from conftest import IDS
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
+from uav_spline_env.config import SplineConfig
 from uav_spline_env.envs import ENV_IDS, register_envs
 from uav_spline_env.envs.uav_spline import UavSplineEnv
 from uav_spline_env.envs.uav_spline_place import UavSplinePlaceEnv
@@ -131,6 +132,28 @@ def test_reset_options_pin_scenario(make_env, tmp_path) -> None:
         env.reset(options={"scenaro": sc})
     with pytest.raises(ValueError, match="index"):
         env.reset(options={"index": 5})
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_reset_option_problem(make_env, env_id: str) -> None:
+    from uav_spline_env.config import CostConfig, CostWeights
+    from uav_spline_env.problem import Problem
+
+    env = make_env(env_id)
+    sc = paper_like(7, n_obstacles=10)
+    by_scenario, _ = env.reset(options={"scenario": sc})
+    by_problem, info = env.reset(options={"problem": Problem.from_scenario(sc)})
+    np.testing.assert_array_equal(by_problem, by_scenario)
+    # The problem's own settings are used: other weights, another J0.
+    heavy = Problem.from_scenario(sc, cost_config=CostConfig(weights=CostWeights(length=50.0)))
+    _, info_heavy = env.reset(options={"problem": heavy})
+    assert info_heavy["J0"] > info["J0"]
+    with pytest.raises(ValueError, match="control points"):
+        env.reset(options={"problem": Problem.from_scenario(sc, spline=SplineConfig(n_control=9))})
+    with pytest.raises(ValueError, match="must be a Problem"):
+        env.reset(options={"problem": sc})
+    with pytest.raises(ValueError, match="not several"):
+        env.reset(options={"problem": heavy, "index": 0})
 
 
 def test_splits_are_disjoint(make_env) -> None:
