@@ -96,6 +96,8 @@ class KnotPolicy:
         The env it was trained on.
     env_kwargs : dict
         Its ``env_kwargs`` (from ``config.json``).
+    actor : tuple, optional
+        The actor as numpy layers (:func:`numpy_actor`); None infers with torch.
     """
 
     model: Any
@@ -109,7 +111,6 @@ class KnotPolicy:
     path: Path
     env_id: str = "UavSplinePlace-v0"
     env_kwargs: dict = field(default_factory=dict)
-
     actor: tuple | None = None
 
     def action_distribution(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
