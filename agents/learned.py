@@ -275,7 +275,12 @@ class PPOSolver:
     def __post_init__(self) -> None:
         if int(self.samples) < 1 or not self.temperature >= 0:
             raise ValueError("samples must be >= 1 and temperature >= 0")
-        object.__setattr__(self, "policy", load_policy(self.model_dir))
+        policy = load_policy(self.model_dir)
+        if policy.env_id != "UavSplinePlace-v0":
+            raise SolverUnavailable(
+                f"policy {policy.path} was trained on {policy.env_id}, not UavSplinePlace-v0"
+            )
+        object.__setattr__(self, "policy", policy)
 
     def best_knots(self, problem: Problem, rng: np.random.Generator) -> tuple[np.ndarray, int]:
         """The lowest-J of the policy's ``samples`` knot vectors, and how many were scored."""

@@ -4,8 +4,9 @@
 policy in ``DIR`` (training statistics frozen, no reward normalisation: the solver reads the
 saved observation statistics) deterministically, its mean action, on each scenario and prints
 the same metrics as ``uav-spline compare``, with the chord-length baseline's J beside it.
-``--samples K`` scores ``K`` placements drawn from the policy instead, as the ``ppo`` method
-does. ``--csv FILE`` also writes the rows.
+A ``UavSplinePlace-v0`` policy places the knots once (``--samples K`` scores ``K`` placements
+drawn from it instead, as the ``ppo`` method does); a ``UavSpline-v0`` policy is rolled out for
+its episode, as ``ppo-refine-env`` does. ``--csv FILE`` also writes the rows.
 """
 
 from __future__ import annotations
@@ -30,14 +31,19 @@ def _scenarios(spec: str, n: int):
 def evaluate_policy(model_dir: Path, scenarios, samples: int = 1) -> list[dict[str, object]]:
     """One row per scenario: the policy's solution metrics and the chord baseline's J."""
     from agents.baselines import ChordSolver
-    from agents.learned import PPOSolver
+    from agents.learned import PPORefineEnvSolver, PPOSolver, load_policy
     from agents.registry import SolverUnavailable
     from training.report import row_from_solution
     from uav_spline_env.config import SplineConfig
     from uav_spline_env.problem import Problem
 
     try:
-        solver = PPOSolver(model_dir=str(model_dir), samples=samples)
+        if load_policy(str(model_dir)).env_id == "UavSpline-v0":
+            if samples != 1:
+                raise InputError("--samples: a UavSpline-v0 policy is rolled out deterministically")
+            solver = PPORefineEnvSolver(model_dir=str(model_dir))
+        else:
+            solver = PPOSolver(model_dir=str(model_dir), samples=samples)
     except SolverUnavailable as exc:
         raise InputError(f"--model: {exc}") from None
     chord = ChordSolver()

@@ -123,3 +123,19 @@ def test_evaluate_command_is_deterministic(capsys):
 
     assert strip_time(first) == strip_time(second)
     assert "paper-like-9000" in first
+
+
+def test_placement_solver_refuses_a_refine_env_policy():
+    with pytest.raises(SolverUnavailable, match="UavSplinePlace-v0"):
+        PPOSolver(model_dir=str(DEFAULT_REFINE_POLICY_DIR))
+
+
+def test_evaluate_command_rolls_out_a_refine_env_policy(capsys):
+    from training.cli import main
+
+    args = ["evaluate", "--model", str(DEFAULT_REFINE_POLICY_DIR), "--n", "2"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "paper-like-9001" in out and "2 scenarios: median J/chord" in out
+    assert main([*args, "--samples", "4"]) == 2
+    assert "--samples" in capsys.readouterr().err
