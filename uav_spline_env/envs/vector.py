@@ -44,7 +44,8 @@ class UavSplineVectorEnv(VectorEnv):
     :class:`~uav_spline_env.envs.uav_spline.UavSplineEnv` with the same arguments (each row
     of a batch is what that env would return), except that the scenario is shared: drawn from
     the bank on ``reset`` and at every (synchronised) episode end, or given by
-    ``reset(options={"scenario": s})`` / ``{"index": i}`` for the next episode.
+    ``reset(options={"scenario": s})`` / ``{"problem": p}`` / ``{"index": i}`` for the next
+    episode.
 
     Parameters
     ----------
