@@ -244,8 +244,9 @@ def load_policy(model_dir: str | Path | None = None) -> KnotPolicy:
     n_control = int(env_kwargs.get("n_control", 14))
     n_bins = int(env_kwargs.get("n_bins", 16))
     alpha = float(env_kwargs.get("alpha", DEFAULT_ALPHA))
-    space = gymnasium.spec(env_id).make(**env_kwargs).observation_space  # builds no scenario
-    expected = int(np.prod(space.shape))
+    env = gymnasium.spec(env_id).make(**env_kwargs)  # builds no scenario: just the spaces
+    expected = int(np.prod(env.observation_space.shape))
+    env.close()
     if dim != expected:
         raise SolverUnavailable(
             f"policy {zip_path} observes {dim} entries, {env_id} here has {expected} "

@@ -31,8 +31,9 @@ METHODS = (
 )
 
 
-def run_set(name: str, scenarios, solvers) -> dict[str, dict[str, np.ndarray]]:
-    out: dict[str, dict[str, list]] = {m: {"J": [], "t": [], "free": []} for m in solvers}
+def solve_all(scenarios, solvers) -> dict[str, dict[str, np.ndarray]]:
+    """Every solver on every scenario (seed 0): J, compute time, collision-free, evaluations."""
+    out: dict[str, dict[str, list]] = {m: {"J": [], "t": [], "free": [], "n": []} for m in solvers}
     for sc in scenarios:
         problem = Problem.from_scenario(sc)
         for m, solver in solvers.items():
@@ -40,7 +41,12 @@ def run_set(name: str, scenarios, solvers) -> dict[str, dict[str, np.ndarray]]:
             out[m]["J"].append(sol.evaluation.total)
             out[m]["t"].append(sol.compute_time_s)
             out[m]["free"].append(sol.evaluation.metrics.collision_free)
-    res = {m: {k: np.asarray(v, dtype=float) for k, v in d.items()} for m, d in out.items()}
+            out[m]["n"].append(sol.evaluations)
+    return {m: {k: np.asarray(v, dtype=float) for k, v in d.items()} for m, d in out.items()}
+
+
+def run_set(name: str, scenarios, solvers) -> dict[str, dict[str, np.ndarray]]:
+    res = solve_all(scenarios, solvers)
     ga = res["ga"]
     print(f"\n{name} ({len(scenarios)} scenarios)")
     print(f"{'method':12s} {'median J/J_ga':>14s} {'median t_ga/t':>14s} {'collision-free':>15s} "
@@ -61,21 +67,13 @@ def frontier(scenarios) -> None:
     for g in (2, 5, 10, 20):
         cfg = GAConfig(population=64, generations=g, stall_generations=g)
         solvers[f"ppo+ga, {g} generations"] = PPOGASolver(ga=cfg)
-    rows: dict[str, dict[str, list]] = {m: {"J": [], "t": [], "n": []} for m in solvers}
-    for sc in scenarios:
-        problem = Problem.from_scenario(sc)
-        for m, solver in solvers.items():
-            sol = solver.solve(problem, seed=0)
-            rows[m]["J"].append(sol.evaluation.total)
-            rows[m]["t"].append(sol.compute_time_s)
-            rows[m]["n"].append(sol.evaluations)
-    ga = {k: np.asarray(v, dtype=float) for k, v in rows.pop("ga").items()}
+    rows = solve_all(scenarios, solvers)
+    ga = rows.pop("ga")
     print(f"\ncompute frontier, test split ({len(scenarios)} scenarios; against the full ga)")
     print(f"{'method':26s} {'median J/J_ga':>14s} {'median t/t_ga':>14s} {'evaluations':>12s}")
     for m, d in rows.items():
-        J, t, n = (np.asarray(d[k], dtype=float) for k in ("J", "t", "n"))
-        print(f"{m:26s} {np.median(J / ga['J']):14.3f} {np.median(t / ga['t']):14.4f} "
-              f"{np.mean(n):12.0f}")
+        print(f"{m:26s} {np.median(d['J'] / ga['J']):14.3f} {np.median(d['t'] / ga['t']):14.4f} "
+              f"{d['n'].mean():12.0f}")
     print(f"{'ga (full)':26s} {1.0:14.3f} {1.0:14.4f} {ga['n'].mean():12.0f}")
 
 
