@@ -8,17 +8,17 @@ takes it: ``knots`` has ``n + degree + 1`` entries with ``degree + 1`` zeros at 
 Everything here is batched: a leading axis ``P`` of knot vectors (a GA population, a vector of
 envs) is evaluated in one call. Basis values come from the Cox-de Boor triangle restricted to
 the active span and derivative bases from its lower-degree levels (the derivative recurrence),
-so ``C^(d)(u) = B_d(u) @ c`` with dense ``B_d`` matrices that the cost's gradient reuses. A
-batch of curves is evaluated from per-span Taylor coefficients (:func:`evaluate_batch`).
+so ``C^(d)(u) = B_d(u) @ c`` with dense ``B_d`` matrices that the cost's gradient reuses. Curves
+are evaluated from per-span Taylor coefficients by a compiled kernel (:func:`evaluate_batch`).
 """
 
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy.interpolate import BSpline
 from scipy.linalg.lapack import dposv
 
@@ -221,107 +221,117 @@ def evaluate_batch(
 
     Notes
     -----
-    One spline at up to :data:`_SCIPY_MAX_POINTS` parameters is evaluated by
-    :class:`scipy.interpolate.BSpline` (compiled, and the oracle). Otherwise the splines are
-    converted to piecewise-polynomial form per span, ``C(u) = sum_j a_j (u - t_s)^j`` with
-    ``a_j = C^(j)(t_s) / j!`` at the span starts only (from scipy for one spline, from the
-    Cox-de Boor triangle for a batch), and evaluated by Horner's rule, so the basis recursion
-    runs on ``P * n_spans`` points instead of ``P * S``.
+    Each spline is converted to piecewise-polynomial form per span,
+    ``C(u) = sum_j a_j (u - t_s)^j`` with ``a_j = C^(j)(t_s) / j!`` at the span starts only
+    (the derivative form of the Cox-de Boor triangle, Piegl & Tiller A2.3), and evaluated by
+    Horner's rule, in one compiled pass. Parameters are best sorted (two sorted runs, like the
+    cost's samples followed by the waypoint parameters, cost one extra search).
     """
     knots = np.asarray(knots, dtype=float)
     c = np.asarray(control_points, dtype=float)
-    u = np.asarray(u, dtype=float)
-    k = degree
-    if knots.ndim == 1:
-        spl = BSpline.construct_fast(knots, c, k)
-        if len(u) <= _SCIPY_MAX_POINTS:
-            return [spl(u, nu=d) for d in range(max_derivative + 1)]
-        # Many points: scipy gives the Taylor coefficients at the span starts, Horner the rest.
-        starts = knots[k : len(knots) - k - 1]
-        coef = np.stack([spl(starts, nu=j) / math.factorial(j) for j in range(k + 1)])
-        return [d[0] for d in _horner(knots[None], coef[:, None], u, k, max_derivative)]
-    return _horner(knots, _span_coefficients(knots, c, k), u, k, max_derivative)
+    u = np.ascontiguousarray(u, dtype=float)
+    if not 0 <= max_derivative <= degree:
+        raise ValueError(f"max_derivative must be in [0, {degree}], got {max_derivative}")
+    if c.shape[-1] != 3:
+        raise ValueError(f"control_points must be (n, 3) or (P, n, 3), got {c.shape}")
+    single = knots.ndim == 1
+    t = np.ascontiguousarray(knots[None] if single else knots)
+    c = np.ascontiguousarray(c[None] if single else c)
+    out = np.empty((max_derivative + 1, len(t), len(u), 3))
+    _evaluate(t, c, u, degree, max_derivative, out)
+    return [o[0] for o in out] if single else list(out)
 
 
-#: Above this many points, one spline is evaluated by Horner's rule on per-span Taylor
-#: coefficients (scipy's per-point de Boor evaluation costs more per point).
-_SCIPY_MAX_POINTS = 1500
+# Compiled: per spline, ~(n - k) span conversions and a short Horner per point; numpy would
+# need dozens of calls per derivative, whose overhead dominates for one spline.
 
 
-def _horner(
-    knots: np.ndarray, coef: np.ndarray, u: np.ndarray, k: int, max_derivative: int
-) -> list[np.ndarray]:
-    """Evaluate ``C(u) = sum_j a_j (u - t_s)^j`` and its derivatives, ``(P, S, 3)`` each.
+@njit(cache=True, error_model="numpy")
+def _derivative_basis(t, s, x, k, nd, left, right, ndu, a, ders):
+    """``ders[d, r]``: d-th derivative of the ``r``-th basis function of span ``s`` at ``x``."""
+    ndu[0, 0] = 1.0
+    for j in range(1, k + 1):
+        left[j] = x - t[s + 1 - j]
+        right[j] = t[s + j] - x
+        saved = 0.0
+        for r in range(j):
+            ndu[j, r] = right[r + 1] + left[j - r]  # knot differences (lower triangle)
+            temp = ndu[r, j - 1] / ndu[j, r]
+            ndu[r, j] = saved + right[r + 1] * temp  # basis values (upper triangle)
+            saved = left[j - r] * temp
+        ndu[j, j] = saved
+    for j in range(k + 1):
+        ders[0, j] = ndu[j, k]
+    for r in range(k + 1):
+        s1, s2 = 0, 1
+        a[0, 0] = 1.0
+        for d in range(1, nd + 1):
+            acc = 0.0
+            rk, pk = r - d, k - d
+            if r >= d:
+                a[s2, 0] = a[s1, 0] / ndu[pk + 1, rk]
+                acc = a[s2, 0] * ndu[rk, pk]
+            j1 = 1 if rk >= -1 else -rk
+            j2 = d - 1 if r - 1 <= pk else k - r
+            for j in range(j1, j2 + 1):
+                a[s2, j] = (a[s1, j] - a[s1, j - 1]) / ndu[pk + 1, rk + j]
+                acc += a[s2, j] * ndu[rk + j, pk]
+            if r <= pk:
+                a[s2, d] = -a[s1, d - 1] / ndu[pk + 1, r]
+                acc += a[s2, d] * ndu[r, pk]
+            ders[d, r] = acc
+            s1, s2 = s2, s1
+    fac = k
+    for d in range(1, nd + 1):
+        for j in range(k + 1):
+            ders[d, j] *= fac
+        fac *= k - d
 
-    ``coef`` is ``(k+1, P, n-k, 3)``: ``a_j = C^(j)(t_s) / j!`` of every span ``s``.
-    """
-    P, m = knots.shape
-    n = m - k - 1
-    starts = knots[:, k:n]  # (P, n - k) span starts
-    # (k+1, 3, P * spans): components first, so every array below has a long contiguous last
-    # axis (numpy is slow on a trailing axis of length 3).
-    coef = np.moveaxis(coef, -1, 1).reshape(k + 1, 3, -1)
-    fact = [1.0, 1.0, 2.0, 6.0, 24.0, 120.0]
-    # Span number of each shared sample: how many interior knots are <= u, by counting where
-    # each row's knots fall among the sorted samples (P * q look-ups instead of P * S).
-    S = len(u)
-    order = np.argsort(u, kind="stable")
-    pos = np.searchsorted(u[order], knots[:, k + 1 : n], side="left")  # (P, q)
-    hits = np.bincount((pos + (S + 1) * np.arange(P)[:, None]).ravel(), minlength=P * (S + 1))
-    span = np.empty((P, S), dtype=np.intp)
-    span[:, order] = np.cumsum(hits.reshape(P, S + 1), axis=1)[:, :S]
-    flat = (span + (n - k) * np.arange(P)[:, None]).ravel()  # (P * S,)
-    tau = np.broadcast_to(u, (P, S)).ravel() - starts.ravel()[flat]
-    a = np.take(coef, flat, axis=2)  # (k+1, 3, P * S)
-    out = []
-    for d in range(max_derivative + 1):
-        # Horner on the d-th derivative of sum_j a_j tau^j.
-        acc = a[k] * (fact[k] / fact[k - d])
-        for j in range(k - 1, d - 1, -1):
-            acc = acc * tau + a[j] * (fact[j] / fact[j - d])
-        out.append(np.moveaxis(acc.reshape(3, P, S), 0, -1))
-    return out
 
-
-def _span_coefficients(t: np.ndarray, c: np.ndarray, k: int) -> np.ndarray:
-    """Taylor coefficients ``C^(j)(t_s) / j!`` of every span, shape ``(k+1, P, n-k, 3)``.
-
-    At the start of span ``s`` the span index is known, so the Cox-de Boor triangle and the
-    hodograph control points ``Q^(d)_i = (k-d+1) (Q^(d-1)_{i+1} - Q^(d-1)_i) /
-    (t_{i+k+1} - t_{i+d})`` are plain slices: no searches or gathers. Then
-    ``C^(d)(t_s) = sum_r N_{s-k+d+r, k-d}(t_s) Q^(d)_{s-k+r}``.
-    """
+@njit(cache=True, error_model="numpy")
+def _evaluate(t, c, u, k, nd, out):
     P, m = t.shape
     n = m - k - 1
-    ns = n - k
-    u = t[:, k:n]
-    # Cox-de Boor at u = t_s for s = k .. n-1: t[s + j] is the slice t[:, k + j : n + j].
-    tk = {j: t[:, k + j : n + j] for j in range(1 - k, k + 1)}
-    vals = [np.ones((P, ns))]
-    levels = [vals]
-    for j in range(1, k + 1):
-        new = []
-        saved = np.zeros((P, ns))
-        for r in range(j):
-            right, left = tk[r + 1] - u, u - tk[r + 1 - j]
-            temp = vals[r] / (right + left)
-            new.append(saved + right * temp)
-            saved = left * temp
-        new.append(saved)
-        vals = new
-        levels.append(vals)
-    Q = c
-    fact = 1.0
-    out = []
-    for d in range(k + 1):
-        if d:
-            i = np.arange(n - d)
-            Q = (k - d + 1) * np.diff(Q, axis=1) / (t[:, i + k + 1] - t[:, i + d])[..., None]
-            fact *= d
-        lv = levels[k - d]
-        acc = sum(lv[r][..., None] * Q[:, r : r + ns] for r in range(k - d + 1))
-        out.append(acc / fact)
-    return np.stack(out)
+    left, right = np.empty(k + 1), np.empty(k + 1)
+    ndu, a, ders = np.empty((k + 1, k + 1)), np.empty((2, k + 1)), np.empty((k + 1, k + 1))
+    # coef[s, d, j]: coefficient of tau^(j - d) in the d-th derivative on span s, that is
+    # C^(j)(t_s) / (j - d)!.
+    coef = np.zeros((n - k, nd + 1, k + 1, 3))
+    fact = np.ones(k + 1)
+    for j in range(2, k + 1):
+        fact[j] = fact[j - 1] * j
+    for p in range(P):
+        tp = t[p]
+        for s in range(k, n):
+            if tp[s + 1] <= tp[s]:
+                continue  # an empty span: no parameter falls in it
+            _derivative_basis(tp, s, tp[s], k, k, left, right, ndu, a, ders)
+            for j in range(k + 1):
+                for e in range(3):
+                    acc = 0.0
+                    for r in range(k + 1):
+                        acc += ders[j, r] * c[p, s - k + r, e]
+                    for d in range(min(j, nd) + 1):
+                        coef[s - k, d, j, e] = acc / fact[j - d]
+        s = k
+        for i in range(u.shape[0]):
+            x = u[i]
+            if x < tp[s]:
+                s = k
+            while s < n - 1 and tp[s + 1] <= x:
+                s += 1
+            tau = x - tp[s]
+            cs = s - k
+            for d in range(nd + 1):
+                # Horner, the three coordinates interleaved (independent chains).
+                a0, a1, a2 = coef[cs, d, k, 0], coef[cs, d, k, 1], coef[cs, d, k, 2]
+                for j in range(k - 1, d - 1, -1):
+                    a0 = a0 * tau + coef[cs, d, j, 0]
+                    a1 = a1 * tau + coef[cs, d, j, 1]
+                    a2 = a2 * tau + coef[cs, d, j, 2]
+                out[d, p, i, 0] = a0
+                out[d, p, i, 1] = a1
+                out[d, p, i, 2] = a2
 
 
 def parameterize(points: np.ndarray, method: str = "chord") -> np.ndarray:

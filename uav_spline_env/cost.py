@@ -34,10 +34,12 @@ cruise speed with ``a = v_cruise^2 kappa``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numba import njit
 
 from uav_spline_env.bspline import Spline, basis_matrices, evaluate_batch
 
@@ -123,9 +125,8 @@ def _terms_from_samples(
 ) -> CostResult:
     """The term formulas, shared by cubic batches and polylines. Arrays are ``(P, S, ...)``.
 
-    Written for one spline as much as for a batch: each step is one numpy call on the whole
-    ``(P, S)`` block, written into preallocated rows (a single spline costs ~40 small calls,
-    so their count, not their size, sets the time).
+    The per-sample integrands are summed by a compiled kernel (:func:`_integrals`): for one
+    spline, numpy's per-call overhead on ~40 small calls would cost ten times the arithmetic.
     """
     cfg = problem.cost_config
     m = cfg.clearance_margin_m
@@ -133,29 +134,21 @@ def _terms_from_samples(
     L = ds.sum(axis=-1)
     dev = at_waypoints - problem.waypoints
     sq_dev = np.einsum("...i,...i->...", dev, dev)
-    # Integrands of the curvature, dynamics and obstacle terms, one row each, so a single
-    # matmul with ds integrates all three.
-    f = np.empty((P, 3, S))
-    np.multiply(kappa, kappa, out=f[:, 0])
-    # Dynamics: speed, acceleration and curvature against their limits, "scale * value +
-    # offset" per row, violated when positive.
-    ratio = np.empty((4, P, S))
-    for row, value in enumerate((vel, acc, kappa, vel)):
-        np.multiply(value, problem.limit_scale[row], out=ratio[row])
-    ratio += problem.limit_offset
-    np.maximum(ratio, 0.0, out=ratio)
-    np.square(ratio, out=ratio)
-    ratio.sum(axis=0, out=f[:, 1])
-    # Clearance band and airspace: penetration depths in margins.
     clearance = problem.band.distance(points)
-    depth = np.empty((2, P, S))
-    np.subtract(problem.scenario.buffer + m, clearance, out=depth[0])
-    depth[0] *= 1.0 / m
-    np.multiply(problem.scenario.bounds_distance(points), -1.0 / cfg.airspace_scale_m, out=depth[1])
-    np.maximum(depth, 0.0, out=depth)
-    np.square(depth, out=depth)
-    (depth * (1.0 + depth)).sum(axis=0, out=f[:, 2])
-    integral = np.matmul(f, ds[..., None])[..., 0]  # (P, 3)
+    integral = np.empty((P, 3))
+    _integrals(
+        ds,
+        kappa,
+        vel,
+        acc,
+        clearance,
+        problem.scenario.bounds_distance(points),
+        problem.limit_scale,
+        problem.scenario.buffer + m,
+        1.0 / m,
+        1.0 / cfg.airspace_scale_m,
+        integral,
+    )
     table = np.empty((P, len(TERMS)))
     table[:, 0] = sq_dev.sum(axis=-1) * (1.0 / (sq_dev.shape[-1] * cfg.data_scale_m**2))
     table[:, 1] = integral[:, 0] * problem.curvature_norm
@@ -174,6 +167,62 @@ def _terms_from_samples(
             "residual": np.sqrt(sq_dev),
         }
     return CostResult(total=total, terms=terms, samples=extra)
+
+
+@njit(cache=True)
+def _kinematics(V, A, weights, v_cruise, ds, kappa, vel, acc):
+    """Arc-length element, curvature, speed and acceleration at the first ``S`` samples.
+
+    ``V``, ``A`` are ``(P, >= S, 3)``; the outputs ``(P, S)``. With ``T = L / v_cruise``:
+    ``v = |C'| / T``, ``a = |C''| / T^2``, ``kappa = |C' x C''| / |C'|^3``.
+    """
+    P, S = ds.shape
+    for p in range(P):
+        L = 0.0
+        for s in range(S):
+            vx, vy, vz = V[p, s, 0], V[p, s, 1], V[p, s, 2]
+            ax, ay, az = A[p, s, 0], A[p, s, 1], A[p, s, 2]
+            vv = vx * vx + vy * vy + vz * vz
+            va = vx * ax + vy * ay + vz * az
+            aa = ax * ax + ay * ay + az * az
+            sp = math.sqrt(vv)
+            ds[p, s] = sp * weights[s]
+            L += ds[p, s]
+            kappa[p, s] = math.sqrt(max(vv * aa - va * va, 0.0)) / max(vv * sp, 1e-27)
+            vel[p, s] = sp
+            acc[p, s] = math.sqrt(aa)
+        inv_T = v_cruise / L
+        for s in range(S):
+            vel[p, s] *= inv_T
+            acc[p, s] *= inv_T * inv_T
+
+
+@njit(cache=True)
+def _integrals(ds, kappa, vel, acc, clearance, bounds, scale, reach, inv_m, inv_a, out):
+    """``int kappa^2 ds``, the dynamics integral and the obstacle integral, ``(P, 3)``.
+
+    Dynamics: ``relu(scale_i * value_i + offset_i)^2`` summed over the rows speed / v_max,
+    acceleration / a_max, curvature / kappa_max (offset -1) and 1 - speed / v_min.
+    Obstacle: ``x^2 (1 + x^2)`` of the buffer-band depth ``relu(reach - d) / m`` plus the same
+    of the airspace depth ``relu(-d_bounds) / a``.
+    """
+    P, S = ds.shape
+    for p in range(P):
+        c, y, o = 0.0, 0.0, 0.0
+        for s in range(S):
+            w = ds[p, s]
+            k, v = kappa[p, s], vel[p, s]
+            c += k * k * w
+            r0 = max(v * scale[0] - 1.0, 0.0)
+            r1 = max(acc[p, s] * scale[1] - 1.0, 0.0)
+            r2 = max(k * scale[2] - 1.0, 0.0)
+            r3 = max(v * scale[3] + 1.0, 0.0)
+            y += (r0 * r0 + r1 * r1 + r2 * r2 + r3 * r3) * w
+            x = max(reach - clearance[p, s], 0.0) * inv_m
+            b = max(-bounds[p, s], 0.0) * inv_a
+            x, b = x * x, b * b
+            o += (x * (1.0 + x) + b * (1.0 + b)) * w
+        out[p, 0], out[p, 1], out[p, 2] = c, y, o
 
 
 def cost(
@@ -209,22 +258,13 @@ def cost(
     X, V, A = evaluate_batch(knots, c, problem.eval_params, degree, 2)
     if knots.ndim == 1:
         knots, X, V, A = knots[None], X[None], V[None], A[None]
-    V, A = V[:, :S], A[:, :S]
-    VV = np.einsum("...i,...i->...", V, V)
-    VA = np.einsum("...i,...i->...", V, A)
-    AA = np.einsum("...i,...i->...", A, A)
-    sp = np.sqrt(VV)
-    ds = sp * problem.sample_weights
-    # T = L / v_cruise, so v = |C'| / T and a = |C''| / T^2.
-    inv_T = problem.cost_config.limits.v_cruise_mps / ds.sum(axis=-1, keepdims=True)
-    kappa = np.maximum(VV * AA - VA * VA, 0.0)
-    np.sqrt(kappa, out=kappa)
-    kappa /= np.maximum(VV * sp, 1e-27)
-    np.sqrt(AA, out=AA)
-    AA *= inv_T * inv_T
-    sp *= inv_T
+    P = len(knots)
+    ds, kappa, vel, acc = (np.empty((P, S)) for _ in range(4))
+    _kinematics(
+        V, A, problem.sample_weights, problem.cost_config.limits.v_cruise_mps, ds, kappa, vel, acc
+    )
     return _terms_from_samples(
-        problem, X[:, :S], ds, kappa, sp, AA, X[:, S:], knots, degree, samples
+        problem, X[:, :S], ds, kappa, vel, acc, X[:, S:], knots, degree, samples
     )
 
 

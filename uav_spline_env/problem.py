@@ -53,7 +53,7 @@ class Problem:
         ``sample_params`` then ``params``: everything the cost evaluates, in one pass.
     band : uav_spline_env.world.ClearanceBand
         Exact clearance within buffer + margin, used by the obstacle term.
-    limit_scale, limit_offset, curvature_norm, weight_vector
+    limit_scale, curvature_norm, weight_vector
         Constants of the cost (UAV limit ratios, curvature normaliser, term weights in
         :data:`~uav_spline_env.cost.TERMS` order).
     """
@@ -87,12 +87,12 @@ class Problem:
         cfg = self.cost_config
         lim = cfg.limits
         # Rows: speed over v_max, acceleration over a_max, curvature over kappa_max, speed
-        # under v_min; each ratio is "scale * value + offset", violated when positive.
+        # under v_min; each ratio is "scale * value + offset" (offsets -1, -1, -1, +1), violated
+        # when positive.
         scale = np.array(
             [1 / lim.v_max_mps, 1 / lim.a_max_mps2, 1 / lim.kappa_max_per_m, -1 / lim.v_min_mps]
         )
         object.__setattr__(self, "limit_scale", tuple(float(v) for v in scale))
-        object.__setattr__(self, "limit_offset", np.array([-1.0, -1.0, -1.0, 1.0]).reshape(4, 1, 1))
         norm = 1.0 / (cfg.curvature_scale_per_m**2 * self.raw_length_m)
         object.__setattr__(self, "curvature_norm", norm)
         w = cfg.weights

@@ -14,9 +14,11 @@ formulas below are exact, not bounds:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 __all__ = ["Box", "Cylinder", "ObstacleField", "Scenario"]
 
@@ -330,17 +332,23 @@ class ClearanceBand:
         gap = _rect_gap(lo[:, None, :], hi[:, None, :], o_lo, o_hi) - r
         # Candidate lists per cell in compressed form: cell i owns entries start[i]:start[i+1].
         self.start, self.index = _compressed(gap <= reach)
+        nx, ny = self.shape
+        self._kernel_args = (
+            *self.origin,
+            1.0 / self.cell,
+            nx,
+            ny,
+            self.start,
+            self.index,
+            self.params,
+        )
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Banded least signed distance, shape ``points.shape[:-1]`` (see class notes)."""
-        (x, y, z), shape, (pt, j, has, seg) = _band_pairs(self, points)
-        best = np.full(x.shape, np.inf)
-        # Only the (point, candidate) pairs that exist are computed: most cells are empty.
-        if len(pt):
-            cx, cy, hx, hy, r, cz, hz = np.take(self.params, j, axis=1)
-            d = _extruded_distance(x[pt], y[pt], z[pt], cx, cy, hx, hy, r, cz, hz)
-            best[has] = np.minimum.reduceat(d, seg)
-        return best.reshape(shape)
+        flat, shape = _flat_points(points)
+        out = np.empty(len(flat))
+        _band_distance(flat, *self._kernel_args, out)
+        return out.reshape(shape)
 
     def distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`distance` and its gradient with respect to the points.
@@ -352,72 +360,93 @@ class ClearanceBand:
             The nearest candidate's distance gradient (unit length almost everywhere); zero
             where there is no candidate. Exact wherever ``d < reach``, like ``d``.
         """
-        (x, y, z), shape, (pt, j, has, seg) = _band_pairs(self, points)
-        best = np.full(x.shape, np.inf)
-        grad = np.zeros((len(x), 3))
-        if len(pt):
-            cx, cy, hx, hy, r, cz, hz = np.take(self.params, j, axis=1)
-            d, gx, gy, gz = _extruded_distance_and_gradient(
-                x[pt], y[pt], z[pt], cx, cy, hx, hy, r, cz, hz
-            )
-            dmin = np.minimum.reduceat(d, seg)
-            best[has] = dmin
-            # The first pair of each point that attains its minimum.
-            counts = np.diff(np.r_[seg, len(d)])
-            hit = np.flatnonzero(d == np.repeat(dmin, counts))
-            first = hit[np.unique(pt[hit], return_index=True)[1]]
-            grad[pt[first]] = np.stack([gx[first], gy[first], gz[first]], axis=1)
-        return best.reshape(shape), grad.reshape(shape + (3,))
+        flat, shape = _flat_points(points)
+        out = np.empty(len(flat))
+        grad = np.zeros((len(flat), 3))
+        _band_distance_and_gradient(flat, *self._kernel_args, out, grad)
+        return out.reshape(shape), grad.reshape(shape + (3,))
 
 
-def _extruded_distance_and_gradient(x, y, z, cx, cy, hx, hy, r, cz, hz):
-    """:func:`_extruded_distance` and its gradient ``(gx, gy, gz)`` (one subgradient at kinks)."""
-    dx, dy, dz = x - cx, y - cy, z - cz
-    sx, sy, sz = (np.where(v >= 0.0, 1.0, -1.0) for v in (dx, dy, dz))
-    qx, qy = np.abs(dx) - hx, np.abs(dy) - hy
-    ex, ey = np.maximum(qx, 0.0), np.maximum(qy, 0.0)
-    n2 = np.hypot(ex, ey)
-    out2 = n2 > 0.0
-    inv2 = 1.0 / np.where(out2, n2, 1.0)
-    along_x = qx >= qy
-    # Gradient of the 2D (rounded rectangle) distance: outward from the core, or toward the
-    # nearest side when inside it.
-    g2x = np.where(out2, ex * sx * inv2, np.where(along_x, sx, 0.0))
-    g2y = np.where(out2, ey * sy * inv2, np.where(along_x, 0.0, sy))
-    d2 = n2 + np.minimum(np.maximum(qx, qy), 0.0) - r
-    qz = np.abs(dz) - hz
-    e2, ez = np.maximum(d2, 0.0), np.maximum(qz, 0.0)
-    n = np.hypot(e2, ez)
-    out = n > 0.0
-    inv = 1.0 / np.where(out, n, 1.0)
-    side = d2 >= qz
-    gx = np.where(out, e2 * inv, np.where(side, 1.0, 0.0)) * g2x
-    gy = np.where(out, e2 * inv, np.where(side, 1.0, 0.0)) * g2y
-    gz = np.where(out, ez * inv, np.where(side, 0.0, 1.0)) * sz
-    d = n + np.minimum(np.maximum(d2, qz), 0.0)
-    return d, gx, gy, gz
-
-
-def _extruded_distance(x, y, z, cx, cy, hx, hy, r, cz, hz) -> np.ndarray:
-    """Exact signed distance to vertical extrusions of rounded rectangles (broadcasting)."""
-    qx = np.abs(x - cx) - hx
-    qy = np.abs(y - cy) - hy
-    d2 = (
-        np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(np.maximum(qx, qy), 0.0) - r
-    )
-    qz = np.abs(z - cz) - hz
-    return np.hypot(np.maximum(d2, 0.0), np.maximum(qz, 0.0)) + np.minimum(np.maximum(d2, qz), 0.0)
-
-
-def _band_pairs(band: ClearanceBand, points: np.ndarray):
-    """Flattened coordinates, output shape and (point, candidate) pairs of ``points``."""
+def _flat_points(points: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
     p = np.asarray(points, dtype=float)
-    x, y, z = (np.ascontiguousarray(p[..., i]).ravel() for i in range(3))
-    nx, ny = band.shape
-    fx = np.minimum(np.maximum((x - band.origin[0]) * (1.0 / band.cell), 0.0), nx - 1)
-    fy = np.minimum(np.maximum((y - band.origin[1]) * (1.0 / band.cell), 0.0), ny - 1)
-    cell = fx.astype(np.intp) * ny + fy.astype(np.intp)
-    return (x, y, z), p.shape[:-1], _pairs(cell, band.start, band.index)
+    return np.ascontiguousarray(p.reshape(-1, 3)), p.shape[:-1]
+
+
+# The band's per-point work is a short loop over a cell's few candidates: compiled, because in
+# numpy the bookkeeping of variable-length candidate lists costs ten times the arithmetic.
+
+
+@njit(cache=True)
+def _cell_of(x, y, ox, oy, inv_cell, nx, ny):
+    fx = min(max((x - ox) * inv_cell, 0.0), nx - 1.0)
+    fy = min(max((y - oy) * inv_cell, 0.0), ny - 1.0)
+    return int(fx) * ny + int(fy)
+
+
+@njit(cache=True)
+def _extruded_distance(x, y, z, prm, j):
+    """Exact signed distance from a point to extruded rounded rectangle ``j`` of ``prm``."""
+    qx = abs(x - prm[0, j]) - prm[2, j]
+    qy = abs(y - prm[1, j]) - prm[3, j]
+    d2 = math.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0) - prm[4, j]
+    qz = abs(z - prm[5, j]) - prm[6, j]
+    return math.hypot(max(d2, 0.0), max(qz, 0.0)) + min(max(d2, qz), 0.0)
+
+
+@njit(cache=True)
+def _band_distance(points, ox, oy, inv_cell, nx, ny, start, index, prm, out):
+    for i in range(points.shape[0]):
+        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        cell = _cell_of(x, y, ox, oy, inv_cell, nx, ny)
+        best = np.inf
+        for e in range(start[cell], start[cell + 1]):
+            best = min(best, _extruded_distance(x, y, z, prm, index[e]))
+        out[i] = best
+
+
+@njit(cache=True)
+def _band_distance_and_gradient(points, ox, oy, inv_cell, nx, ny, start, index, prm, out, grad):
+    for i in range(points.shape[0]):
+        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        cell = _cell_of(x, y, ox, oy, inv_cell, nx, ny)
+        best = np.inf
+        for e in range(start[cell], start[cell + 1]):
+            j = index[e]
+            d = _extruded_distance(x, y, z, prm, j)
+            if d < best:  # strict: the first candidate attaining the minimum gives the gradient
+                best = d
+                _extruded_gradient(x, y, z, prm, j, grad[i])
+        out[i] = best
+
+
+@njit(cache=True)
+def _extruded_gradient(x, y, z, prm, j, g):
+    """Gradient of :func:`_extruded_distance` into ``g`` (one subgradient at kinks)."""
+    dx, dy, dz = x - prm[0, j], y - prm[1, j], z - prm[5, j]
+    sx = 1.0 if dx >= 0.0 else -1.0
+    sy = 1.0 if dy >= 0.0 else -1.0
+    sz = 1.0 if dz >= 0.0 else -1.0
+    qx, qy = abs(dx) - prm[2, j], abs(dy) - prm[3, j]
+    ex, ey = max(qx, 0.0), max(qy, 0.0)
+    n2 = math.hypot(ex, ey)
+    # 2D (rounded rectangle) part: outward from the core, or toward the nearest side inside it.
+    if n2 > 0.0:
+        g2x, g2y = ex * sx / n2, ey * sy / n2
+    elif qx >= qy:
+        g2x, g2y = sx, 0.0
+    else:
+        g2x, g2y = 0.0, sy
+    d2 = n2 + min(max(qx, qy), 0.0) - prm[4, j]
+    qz = abs(dz) - prm[6, j]
+    e2, ez = max(d2, 0.0), max(qz, 0.0)
+    n = math.hypot(e2, ez)
+    if n > 0.0:
+        w2, wz = e2 / n, ez / n
+    elif d2 >= qz:
+        w2, wz = 1.0, 0.0
+    else:
+        w2, wz = 0.0, 1.0
+    g[0], g[1], g[2] = w2 * g2x, w2 * g2y, wz * sz
 
 
 def _compressed(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -426,25 +455,6 @@ def _compressed(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     start = np.zeros(mask.shape[0] + 1, dtype=np.intp)
     np.cumsum(np.bincount(rows, minlength=mask.shape[0]), out=start[1:])
     return start, cols.astype(np.intp)
-
-
-def _pairs(
-    cell: np.ndarray, start: np.ndarray, index: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Every (point, candidate) pair for points in ``cell``, grouped by point.
-
-    Returns the point of each pair, its obstacle index, the points that have candidates
-    and where each such point's run of pairs starts (for ``np.minimum.reduceat``).
-    """
-    lo = start[cell]
-    cnt = start[cell + 1] - lo
-    run_start = np.cumsum(cnt) - cnt
-    total = int(run_start[-1] + cnt[-1]) if len(cnt) else 0
-    has = cnt > 0
-    pt = np.repeat(np.arange(len(cell)), cnt)
-    # Pair i of point p sits at index[lo[p] + (i - run_start[p])].
-    j = index[np.arange(total) + np.repeat(lo - run_start, cnt)]
-    return pt, j, has, run_start[has]
 
 
 def _rect_gap(lo: np.ndarray, hi: np.ndarray, olo: np.ndarray, ohi: np.ndarray) -> np.ndarray:

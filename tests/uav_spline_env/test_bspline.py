@@ -51,7 +51,7 @@ def test_batched_basis_and_evaluation_match_scipy():
             tol = 1e-9 * np.abs(want).max()
             np.testing.assert_allclose(mats[d][i] @ c[i], want, atol=tol)
             np.testing.assert_allclose(ev[d][i], want, atol=tol)
-    # The single-spline path (scipy) and the batched path agree.
+    # One spline alone and the same spline in a batch agree.
     single = evaluate_batch(T[3], c[3], u, 3, 2)
     for d in range(3):
         np.testing.assert_allclose(single[d], ev[d][3], atol=1e-9 * np.abs(single[d]).max())
@@ -59,7 +59,7 @@ def test_batched_basis_and_evaluation_match_scipy():
 
 @pytest.mark.parametrize("degree", [1, 3])
 def test_single_spline_at_many_points_matches_scipy(degree):
-    # Above _SCIPY_MAX_POINTS one spline goes through Horner on per-span Taylor coefficients.
+    # Many points, knots among them (span boundaries), degrees 1 and 3.
     rng = np.random.default_rng(degree)
     t = _random_knots(rng, 1, 12, degree)[0]
     c = rng.normal(size=(len(t) - degree - 1, 3)) * 500
