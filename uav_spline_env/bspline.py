@@ -14,13 +14,12 @@ are evaluated from per-span Taylor coefficients by a compiled kernel (:func:`eva
 
 from __future__ import annotations
 
-import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 from scipy.interpolate import BSpline
-from scipy.linalg.lapack import dposv
 
 __all__ = [
     "Spline",
@@ -421,38 +420,6 @@ def chord_knots(params: np.ndarray, n_control: int, degree: int = 3) -> np.ndarr
     return repair_knots(knots, min_knot_gap(q, 0.01))
 
 
-def _solve_spd(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Solve the batch of symmetric positive definite systems ``A x = b``, ``(P, n, n)``.
-
-    One system goes straight to LAPACK's Cholesky solver (a fifth of ``np.linalg.solve``'s
-    call overhead, which dominates at this size); a batch, or a system LAPACK finds not
-    positive definite, goes to ``np.linalg.solve``.
-    """
-    if len(A) == 1:
-        _, x, info = dposv(A[0], b[0])
-        if info == 0:
-            return x[None]
-    return np.linalg.solve(A, b)
-
-
-@functools.lru_cache(maxsize=64)
-def _eye(n: int) -> np.ndarray:
-    eye = np.eye(n)
-    eye.setflags(write=False)
-    return eye
-
-
-@functools.lru_cache(maxsize=64)
-def _second_difference_gram(n: int) -> np.ndarray:
-    """``D2^T D2`` for the second difference ``D2`` of ``n`` control points, ``(n, n)``."""
-    D2 = np.zeros((max(n - 2, 0), n))
-    idx = np.arange(n - 2)
-    D2[idx, idx], D2[idx, idx + 1], D2[idx, idx + 2] = 1.0, -2.0, 1.0
-    G = D2.T @ D2
-    G.setflags(write=False)
-    return G
-
-
 def fit_control_points(
     knots: np.ndarray,
     params: np.ndarray,
@@ -461,7 +428,6 @@ def fit_control_points(
     *,
     pin_ends: bool = True,
     regularization: float = DEFAULT_REGULARIZATION,
-    basis: np.ndarray | None = None,
 ) -> np.ndarray:
     """Least-squares control points, ends pinned exactly to the first and last point.
 
@@ -480,37 +446,115 @@ def fit_control_points(
     pin_ends : bool
     regularization : float
         0 gives the plain least-squares fit (``make_lsq_spline`` when ``pin_ends=False``).
-    basis : ndarray, optional
-        Precomputed ``basis_matrices(knots, params, degree)[0]``.
 
     Returns
     -------
     ndarray, shape (n, 3) or (P, n, 3)
     """
-    if basis is not None:
-        B = basis
-    elif np.ndim(knots) == 1:
-        # The spline with identity coefficients evaluates every basis function (compiled).
-        n = len(knots) - degree - 1
-        B = BSpline.construct_fast(np.asarray(knots, dtype=float), _eye(n), degree)(params)
-    else:
-        B = basis_matrices(knots, params, degree)[0]
-    single = B.ndim == 2
-    if single:
-        B = B[None]
-    P, W, n = B.shape
-    y = np.asarray(points, dtype=float)
-    Bt = B.transpose(0, 2, 1)
-    BtB = Bt @ B
-    lam = regularization * np.einsum("pii->p", BtB)[:, None, None] / n
-    A = BtB + lam * _second_difference_gram(n)
-    rhs = Bt @ y
-    if not pin_ends:
-        c = _solve_spd(A, rhs)
-    else:
-        # Move the known end columns to the right-hand side and solve for the interior.
-        c = np.empty((P, n, 3))
-        c[:, 0], c[:, -1] = y[0], y[-1]
-        rhs_in = rhs[:, 1:-1] - A[:, 1:-1, :1] * y[0] - A[:, 1:-1, -1:] * y[-1]
-        c[:, 1:-1] = _solve_spd(A[:, 1:-1, 1:-1], rhs_in)
+    knots = np.asarray(knots, dtype=float)
+    single = knots.ndim == 1
+    t = np.ascontiguousarray(knots[None] if single else knots)
+    u = np.ascontiguousarray(params, dtype=float)
+    y = np.ascontiguousarray(points, dtype=float)
+    if y.shape != (len(u), 3):
+        raise ValueError(f"points must be (W, 3) with W = len(params), got {y.shape}")
+    P, n = len(t), t.shape[1] - degree - 1
+    N = n - 2 if pin_ends else n
+    c = np.empty((P, n, 3))
+    A, rhs = np.empty((P, N, N)), np.empty((P, N, 3))
+    ok = _fit(t, u, y, degree, float(regularization), pin_ends, c, A, rhs)
+    if not ok.all():
+        # Rounding defeated the Cholesky factorisation (a nearly singular system): LU instead.
+        lo = 1 if pin_ends else 0
+        c[~ok, lo : lo + N] = np.linalg.solve(A[~ok], rhs[~ok])
     return c[0] if single else c
+
+
+# Compiled: the normal equations are banded (a basis function overlaps 2 degree + 1 others),
+# so assembly and a banded Cholesky solve cost less than numpy's calls to build them densely.
+
+
+@njit(cache=True, error_model="numpy")
+def _fit(t, u, y, k, reg, pin, c, A, rhs):
+    """Pinned (or free) regularised least-squares control points into ``c``.
+
+    ``A`` and ``rhs`` receive each spline's system (interior unknowns when ``pin``); the
+    returned flags are False where the Cholesky factorisation failed and ``c`` is left unset.
+    """
+    P, m = t.shape
+    n = m - k - 1
+    W = u.shape[0]
+    N = A.shape[1]
+    lo = 1 if pin else 0
+    left, right = np.empty(k + 1), np.empty(k + 1)
+    ndu, a, ders = np.empty((k + 1, k + 1)), np.empty((2, k + 1)), np.empty((1, k + 1))
+    G = np.zeros((n, n))  # normal matrix B^T B + lam D2^T D2, all columns
+    g = np.zeros((n, 3))  # B^T y
+    L = np.zeros((N, N))
+    band = max(k, 2)  # half-bandwidth of G
+    ok = np.ones(P, dtype=np.bool_)
+    for p in range(P):
+        tp = t[p]
+        G[:] = 0.0
+        g[:] = 0.0
+        s = k
+        for w in range(W):
+            x = u[w]
+            if x < tp[s]:
+                s = k
+            while s < n - 1 and tp[s + 1] <= x:
+                s += 1
+            _derivative_basis(tp, s, x, k, 0, left, right, ndu, a, ders)
+            for r1 in range(k + 1):
+                i, b1 = s - k + r1, ders[0, r1]
+                for e in range(3):
+                    g[i, e] += b1 * y[w, e]
+                for r2 in range(k + 1):
+                    G[i, s - k + r2] += b1 * ders[0, r2]
+        trace = 0.0
+        for i in range(n):
+            trace += G[i, i]
+        lam = reg * trace / n
+        for r in range(n - 2):  # one row (1, -2, 1) of D2 at columns r .. r + 2
+            for i in range(3):
+                for j in range(3):
+                    G[r + i, r + j] += lam * (1.0 if i != 1 else -2.0) * (1.0 if j != 1 else -2.0)
+        for i in range(N):
+            for j in range(N):
+                A[p, i, j] = G[lo + i, lo + j]
+            for e in range(3):
+                rhs[p, i, e] = g[lo + i, e]
+                if pin:  # the known end points move to the right-hand side
+                    rhs[p, i, e] -= G[lo + i, 0] * y[0, e] + G[lo + i, n - 1] * y[W - 1, e]
+        # Banded Cholesky A = L L^T, then two triangular solves.
+        for j in range(N):
+            j0 = max(0, j - band)
+            d = A[p, j, j]
+            for q in range(j0, j):
+                d -= L[j, q] * L[j, q]
+            if not d > 0.0:
+                ok[p] = False
+                break
+            L[j, j] = math.sqrt(d)
+            for i in range(j + 1, min(N, j + band + 1)):
+                v = A[p, i, j]
+                for q in range(max(0, i - band), j):
+                    v -= L[i, q] * L[j, q]
+                L[i, j] = v / L[j, j]
+        if not ok[p]:
+            continue
+        for e in range(3):
+            for i in range(N):  # L z = rhs
+                v = rhs[p, i, e]
+                for q in range(max(0, i - band), i):
+                    v -= L[i, q] * c[p, lo + q, e]
+                c[p, lo + i, e] = v / L[i, i]
+            for i in range(N - 1, -1, -1):  # L^T x = z
+                v = c[p, lo + i, e]
+                for q in range(i + 1, min(N, i + band + 1)):
+                    v -= L[q, i] * c[p, lo + q, e]
+                c[p, lo + i, e] = v / L[i, i]
+        if pin:
+            for e in range(3):
+                c[p, 0, e], c[p, n - 1, e] = y[0, e], y[W - 1, e]
+    return ok

@@ -118,10 +118,10 @@ class Scenario:
 
     def bounds_distance(self, points: np.ndarray) -> np.ndarray:
         """Distance from each point to the airspace boundary, m, negative outside; ``(...,)``."""
-        p = np.asarray(points, dtype=float)
-        d = np.minimum(p - self._bounds[:, 0], self._bounds[:, 1] - p)
-        # Three elementwise minima: a reduction over a trailing axis of 3 is slow in numpy.
-        return np.minimum(np.minimum(d[..., 0], d[..., 1]), d[..., 2])
+        flat, shape = _flat_points(points)
+        out = np.empty(len(flat))
+        _bounds_distance(flat, self._bounds, out)
+        return out.reshape(shape)
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
@@ -374,6 +374,15 @@ def _flat_points(points: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
 
 # The band's per-point work is a short loop over a cell's few candidates: compiled, because in
 # numpy the bookkeeping of variable-length candidate lists costs ten times the arithmetic.
+
+
+@njit(cache=True)
+def _bounds_distance(points, bounds, out):
+    for i in range(points.shape[0]):
+        d = np.inf
+        for a in range(3):
+            d = min(d, points[i, a] - bounds[a, 0], bounds[a, 1] - points[i, a])
+        out[i] = d
 
 
 @njit(cache=True)
