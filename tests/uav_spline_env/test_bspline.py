@@ -70,6 +70,31 @@ def test_single_spline_at_many_points_matches_scipy(degree):
         np.testing.assert_allclose(got, want, atol=1e-10 * np.abs(want).max())
 
 
+def test_evaluation_in_any_parameter_order():
+    rng = np.random.default_rng(11)
+    T = _random_knots(rng, 3, 9)
+    c = rng.normal(size=(3, 13, 3)) * 50
+    u = rng.uniform(0, 1, 500)  # unsorted
+    ev = evaluate_batch(T, c, u, 3, 2)
+    for i in range(3):
+        for d in range(3):
+            want = BSpline(T[i], c[i], 3)(u, nu=d)
+            np.testing.assert_allclose(ev[d][i], want, atol=1e-9 * np.abs(want).max())
+    with pytest.raises(ValueError, match="max_derivative"):
+        evaluate_batch(T, c, u, 3, 4)
+
+
+def test_unregularised_fit_without_data_in_a_span_is_singular():
+    # No parameter in the middle of [0, 1]: the control points there are undetermined, the
+    # Cholesky factorisation fails and the LU fallback reports the singular system.
+    t = clamp(np.linspace(0, 1, 9)[1:-1])
+    x = np.r_[np.linspace(0, 0.2, 20), np.linspace(0.8, 1, 20)]
+    y = np.random.default_rng(0).normal(size=(40, 3))
+    with pytest.raises(np.linalg.LinAlgError):
+        fit_control_points(t, x, y, pin_ends=False, regularization=0.0)
+    assert np.isfinite(fit_control_points(t, x, y)).all()  # the default regulariser copes
+
+
 def test_spline_call_and_to_scipy():
     rng = np.random.default_rng(3)
     t = _random_knots(rng, 1, 6)[0]
