@@ -169,7 +169,7 @@ def _terms_from_samples(
     return CostResult(total=total, terms=terms, samples=extra)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _kinematics(V, A, weights, v_cruise, ds, kappa, vel, acc):
     """Arc-length element, curvature, speed and acceleration at the first ``S`` samples.
 
@@ -197,7 +197,7 @@ def _kinematics(V, A, weights, v_cruise, ds, kappa, vel, acc):
             acc[p, s] *= inv_T * inv_T
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _integrals(ds, kappa, vel, acc, clearance, bounds, scale, reach, inv_m, inv_a, out):
     """``int kappa^2 ds``, the dynamics integral and the obstacle integral, ``(P, 3)``.
 

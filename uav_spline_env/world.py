@@ -372,10 +372,6 @@ def _flat_points(points: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
     return np.ascontiguousarray(p.reshape(-1, 3)), p.shape[:-1]
 
 
-# The band's per-point work is a short loop over a cell's few candidates: compiled, because in
-# numpy the bookkeeping of variable-length candidate lists costs ten times the arithmetic.
-
-
 @njit(cache=True)
 def _bounds_distance(points, bounds, out):
     for i in range(points.shape[0]):
@@ -383,6 +379,10 @@ def _bounds_distance(points, bounds, out):
         for a in range(3):
             d = min(d, points[i, a] - bounds[a, 0], bounds[a, 1] - points[i, a])
         out[i] = d
+
+
+# The band's per-point work is a short loop over a cell's few candidates: compiled, because in
+# numpy the bookkeeping of variable-length candidate lists costs ten times the arithmetic.
 
 
 @njit(cache=True)
@@ -406,6 +406,9 @@ def _extruded_distance(x, y, z, prm, j):
 def _band_distance(points, ox, oy, inv_cell, nx, ny, start, index, prm, out):
     for i in range(points.shape[0]):
         x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        if not (x == x and y == y and z == z):  # NaN: no cell to look in
+            out[i] = np.nan
+            continue
         cell = _cell_of(x, y, ox, oy, inv_cell, nx, ny)
         best = np.inf
         for e in range(start[cell], start[cell + 1]):
@@ -417,6 +420,9 @@ def _band_distance(points, ox, oy, inv_cell, nx, ny, start, index, prm, out):
 def _band_distance_and_gradient(points, ox, oy, inv_cell, nx, ny, start, index, prm, out, grad):
     for i in range(points.shape[0]):
         x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        if not (x == x and y == y and z == z):  # NaN: no cell to look in
+            out[i] = np.nan
+            continue
         cell = _cell_of(x, y, ox, oy, inv_cell, nx, ny)
         best = np.inf
         for e in range(start[cell], start[cell + 1]):

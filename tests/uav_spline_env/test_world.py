@@ -136,6 +136,20 @@ def test_band_is_exact_inside_reach(seed):
     assert np.all(few[~near[:40]] >= 15.0 - 1e-9)
 
 
+def test_band_at_nan_and_far_points():
+    band = ClearanceBand(
+        ObstacleField([Cylinder((50.0, 50.0), 10.0, (0.0, 80.0))]),
+        np.array([[0, 100], [0, 100], [0, 100]]),
+        reach=15.0,
+    )
+    p = np.array([[np.nan, 50, 40], [50, 50, np.nan], [1e9, 50, 40], [-np.inf, 50, 40], [45, 50, 40]])
+    d, g = band.distance_and_gradient(p)
+    np.testing.assert_array_equal(np.isnan(d), [True, True, False, False, False])
+    assert np.all(d[2:4] >= 15.0) and d[4] == pytest.approx(-5.0)
+    np.testing.assert_array_equal(band.distance(p), d)
+    np.testing.assert_allclose(g[4], [-1.0, 0.0, 0.0])
+
+
 def test_scenario_pickles_and_bounds_distance():
     s = Scenario(
         "s",
