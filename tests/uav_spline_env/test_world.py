@@ -142,7 +142,9 @@ def test_band_at_nan_and_far_points():
         np.array([[0, 100], [0, 100], [0, 100]]),
         reach=15.0,
     )
-    p = np.array([[np.nan, 50, 40], [50, 50, np.nan], [1e9, 50, 40], [-np.inf, 50, 40], [45, 50, 40]])
+    p = np.array(
+        [[np.nan, 50, 40], [50, 50, np.nan], [1e9, 50, 40], [-np.inf, 50, 40], [45, 50, 40]]
+    )
     d, g = band.distance_and_gradient(p)
     np.testing.assert_array_equal(np.isnan(d), [True, True, False, False, False])
     assert np.all(d[2:4] >= 15.0) and d[4] == pytest.approx(-5.0)
