@@ -23,6 +23,7 @@ from threadpoolctl import threadpool_limits
 from agents.ga import GAConfig, GASolver
 from agents.learned import DEFAULT_POLICY_DIR, PPOGASolver, PPOSolver
 from agents.registry import make_solver
+from uav_spline_env.evaluation import warm_up
 from uav_spline_env.problem import Problem
 from uav_spline_env.scenarios import bank, suite
 
@@ -34,6 +35,7 @@ METHODS = (
 def solve_all(scenarios, solvers) -> dict[str, dict[str, np.ndarray]]:
     """Every solver on every scenario (seed 0): J, compute time, collision-free, evaluations."""
     out: dict[str, dict[str, list]] = {m: {"J": [], "t": [], "free": [], "n": []} for m in solvers}
+    warm_up()  # kernels compiled or loaded before any solver's clock starts
     for sc in scenarios:
         problem = Problem.from_scenario(sc)
         for m, solver in solvers.items():

@@ -20,6 +20,7 @@ __all__ = ["main"]
 def _smooth(args: argparse.Namespace) -> int:
     from agents.registry import make_solver
     from uav_spline_env.config import SplineConfig, preset
+    from uav_spline_env.evaluation import warm_up
     from uav_spline_env.io import load_scenario
     from uav_spline_env.problem import Problem
     from uav_spline_env.solution import write_solution
@@ -32,6 +33,7 @@ def _smooth(args: argparse.Namespace) -> int:
     problem = Problem.from_scenario(
         scenario, spline=SplineConfig(n_control=args.n_control), cost_config=preset(args.preset)
     )
+    warm_up()  # kernels compiled or loaded before the solver's clock starts
     solution = solver.solve(problem, seed=args.seed)
     write_solution(args.out, solution)
     print(format_summary(solution))

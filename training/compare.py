@@ -39,6 +39,7 @@ from agents.registry import SolverUnavailable, available_methods, make_solver
 from training.cli import positive_int
 from training.errors import InputError
 from training.report import format_markdown, read_rows, row_from_solution, row_key, write_rows
+from uav_spline_env.evaluation import warm_up
 from uav_spline_env.io import load_scenario
 from uav_spline_env.problem import Problem
 from uav_spline_env.scenarios import SUITES, suite
@@ -80,6 +81,7 @@ class Task:
 def solve_task(task: Task) -> dict[str, object]:
     """Solve one task (in a worker process), write its solution file, return its CSV row."""
     problem = Problem(task.scenario, task.waypoints)
+    warm_up()  # kernels compiled or loaded before the solver's clock starts
     solution = make_solver(task.method).solve(problem, seed=task.seed)
     write_solution(task.solution_path, solution)
     return row_from_solution(solution)

@@ -35,6 +35,7 @@ def evaluate_policy(model_dir: Path, scenarios, samples: int = 1) -> list[dict[s
     from agents.registry import SolverUnavailable
     from training.report import row_from_solution
     from uav_spline_env.config import SplineConfig
+    from uav_spline_env.evaluation import warm_up
     from uav_spline_env.problem import Problem
 
     try:
@@ -47,6 +48,7 @@ def evaluate_policy(model_dir: Path, scenarios, samples: int = 1) -> list[dict[s
     except SolverUnavailable as exc:
         raise InputError(f"--model: {exc}") from None
     chord = ChordSolver()
+    warm_up()  # kernels compiled or loaded before the solver's clock starts
     rows = []
     for sc in scenarios:
         problem = Problem.from_scenario(sc, spline=SplineConfig(n_control=solver.policy.n_control))

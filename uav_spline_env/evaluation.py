@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
+
+import numpy as np
 
 from uav_spline_env.bspline import Spline
 from uav_spline_env.cost import TERMS, cost
 from uav_spline_env.metrics import Metrics, compute_metrics
 from uav_spline_env.problem import Problem
+from uav_spline_env.world import Box, Cylinder, Scenario
 
-__all__ = ["Evaluation", "evaluate"]
+__all__ = ["Evaluation", "evaluate", "warm_up"]
 
 
 @dataclass(frozen=True)
@@ -40,3 +44,30 @@ def evaluate(problem: Problem, spline: Spline) -> Evaluation:
     terms = {name: float(res.terms[name][0]) for name in TERMS}
     metrics = compute_metrics(problem.scenario, spline, problem.cost_config.limits)
     return Evaluation(total=float(res.total[0]), terms=terms, metrics=metrics)
+
+
+@functools.cache
+def warm_up() -> None:
+    """Compile the core's numba kernels now, or load them from numba's on-disk cache.
+
+    A kernel compiles on its first call (5-10 s once per machine) and later loads from the
+    cache (a fraction of a second per process). Code that times solvers calls this first, so
+    that no compute time includes either. Runs once per process; later calls return at once.
+    """
+    scenario = Scenario(
+        name="warm-up",
+        bounds=((0.0, 100.0), (0.0, 100.0), (0.0, 50.0)),
+        start=(5.0, 5.0, 10.0),
+        goal=(95.0, 90.0, 20.0),
+        obstacles=(
+            Cylinder((50.0, 45.0), 8.0, (0.0, 40.0)),
+            Box((20.0, 60.0, 0.0), (30.0, 70.0, 30.0)),
+        ),
+    )
+    t = np.linspace(0.0, 1.0, 12)[:, None]
+    problem = Problem(scenario, (1.0 - t) * scenario.start + t * np.asarray(scenario.goal))
+    _, c = problem.cost_of_knots(problem.chord_knots())  # batched fit and cost
+    spline = Spline(problem.full_knots(problem.chord_knots()), c[0], problem.degree)
+    problem.band.distance_and_gradient(problem.waypoints)
+    evaluate(problem, spline)  # single-spline cost, dense metrics
+    evaluate(problem, problem.polyline())  # the degree-1 paths
