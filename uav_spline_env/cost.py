@@ -305,100 +305,141 @@ def cost_and_gradient(
     cfg = problem.cost_config
     lim = cfg.limits
     w = cfg.weights
-    m = cfg.clearance_margin_m
-    b = problem.scenario.buffer
-    Lr = problem.raw_length_m
     B0, B1, B2, Bw = mats
     c = np.asarray(control_points, dtype=float)
     X, V, A, Xw = B0 @ c, B1 @ c, B2 @ c, Bw @ c
-    ws = problem.sample_weights
-    sp = np.maximum(np.linalg.norm(V, axis=1), 1e-9)
-    ds = ws * sp
-    L = ds.sum()
-    VA = (V * A).sum(axis=1)
-    AA = (A * A).sum(axis=1)
-    an = np.maximum(np.sqrt(AA), 1e-12)
-    h = np.maximum(sp * sp * AA - VA * VA, 0.0)
-    rh = np.sqrt(h)
-    kappa = rh / sp**3
-    dh_dV = 2.0 * AA[:, None] * V - 2.0 * VA[:, None] * A
-    dh_dA = 2.0 * (sp * sp)[:, None] * A - 2.0 * VA[:, None] * V
-    safe = rh > 1e-12
-    inv = np.where(safe, 1.0 / np.where(safe, 2.0 * rh * sp**3, 1.0), 0.0)
-    dk_dV = dh_dV * inv[:, None] - 3.0 * (kappa / sp**2)[:, None] * V
-    dk_dA = dh_dA * inv[:, None]
-    unit_V = V / sp[:, None]
-
-    gX = np.zeros_like(X)
-    gV = np.zeros_like(V)
-    gA = np.zeros_like(A)
-    gL = 0.0
-    # data
+    d, grad_d = problem.band.distance_and_gradient(X)
+    gX, gV, gA = np.zeros_like(X), np.zeros_like(V), np.zeros_like(A)
+    # (curvature, dynamics, obstacle, L); weights, limits and scales in the order the kernel
+    # reads them.
+    sums = np.empty(4)
+    _sample_terms_and_gradient(
+        X,
+        V,
+        A,
+        problem.sample_weights,
+        d,
+        grad_d,
+        problem.scenario.bounds_array,
+        np.array([w.curvature, w.dynamics, w.obstacle, w.length]),
+        np.array(
+            [lim.v_cruise_mps, lim.v_max_mps, lim.v_min_mps, lim.a_max_mps2, lim.kappa_max_per_m]
+        ),
+        np.array(
+            [
+                cfg.clearance_margin_m,
+                problem.scenario.buffer,
+                cfg.airspace_scale_m,
+                problem.raw_length_m,
+                1.0 / (cfg.curvature_scale_per_m**2 * problem.raw_length_m),
+            ]
+        ),
+        sums,
+        gX,
+        gV,
+        gA,
+    )
+    curvature, dynamics, obstacle, L = sums
     dev = Xw - problem.waypoints
     data = (dev * dev).sum() / len(dev) / cfg.data_scale_m**2
     gXw = w.data * 2.0 * dev / (len(dev) * cfg.data_scale_m**2)
-    # curvature: sum ws h / sp^5 / (kr^2 Lr)
-    cs = 1.0 / (cfg.curvature_scale_per_m**2 * Lr)
-    curvature = cs * (ws * h / sp**5).sum()
-    gV += w.curvature * cs * (ws / sp**5)[:, None] * (dh_dV - 5.0 * (h / sp**2)[:, None] * V)
-    gA += w.curvature * cs * (ws / sp**5)[:, None] * dh_dA
-    # length
-    length = L / Lr
-    gL += w.length / Lr
-    # dynamics
-    vc = lim.v_cruise_mps
-    vel = sp * vc / L
-    acc = an * vc * vc / (L * L)
-    r1 = np.maximum(vel / lim.v_max_mps - 1.0, 0.0)
-    r2 = np.maximum(acc / lim.a_max_mps2 - 1.0, 0.0)
-    r3 = np.maximum(kappa / lim.kappa_max_per_m - 1.0, 0.0)
-    r4 = np.maximum(1.0 - vel / lim.v_min_mps, 0.0)
-    f = r1 * r1 + r2 * r2 + r3 * r3 + r4 * r4
-    e = ds / L
-    dynamics = (e * f).sum()
-    wd = w.dynamics
-    dvel = 2.0 * r1 / lim.v_max_mps - 2.0 * r4 / lim.v_min_mps  # d f / d vel
-    gV += wd * ((ws * f / L) + e * dvel * vc / L)[:, None] * unit_V
-    gV += wd * (e * 2.0 * r3 / lim.kappa_max_per_m)[:, None] * dk_dV
-    gA += wd * (e * 2.0 * r2 * vc * vc / (L * L * lim.a_max_mps2) / an)[:, None] * A
-    gA += wd * (e * 2.0 * r3 / lim.kappa_max_per_m)[:, None] * dk_dA
-    gL += wd * (
-        -dynamics / L
-        + (e * (dvel * (-vel / L) + 2.0 * r2 * (-2.0 * acc / L) / lim.a_max_mps2)).sum()
-    )
-
-    # obstacle and airspace
-    # Exact within buffer + margin, the only place the penalty (and its gradient) is non-zero.
-    d, grad_d = problem.band.distance_and_gradient(X)
-    x = np.maximum(b + m - d, 0.0) / m
-    lo, hi = problem.scenario.bounds_array.T
-    gap = np.concatenate([X - lo, hi - X], axis=1)  # (S, 6)
-    j = gap.argmin(axis=1)
-    db = gap[np.arange(len(X)), j]
-    grad_db = np.zeros_like(X)
-    grad_db[np.arange(len(X)), j % 3] = np.where(j < 3, 1.0, -1.0)
-    a = cfg.airspace_scale_m
-    y = np.maximum(-db, 0.0) / a
-    pen = _penalty(x) + _penalty(y)
-    obstacle = (pen * ds).sum() / m
-    dpen_x = (2.0 * x + 4.0 * x**3) * (-1.0 / m)  # d pen / d d
-    dpen_y = (2.0 * y + 4.0 * y**3) * (-1.0 / a)  # d pen / d db
-    wo = w.obstacle
-    gX += wo * (ds / m)[:, None] * (dpen_x[:, None] * grad_d + dpen_y[:, None] * grad_db)
-    gV += wo * (ws * pen / m)[:, None] * unit_V
-    # L depends on V through ds
-    gV += gL * ws[:, None] * unit_V
     knots_term = float(_knot_term(np.asarray(knots, dtype=float), problem.degree))
     total = (
         w.data * data
         + w.curvature * curvature
         + w.dynamics * dynamics
-        + w.length * length
+        + w.length * L / problem.raw_length_m
         + w.knots * knots_term
-        + wo * obstacle
+        + w.obstacle * obstacle
     )
     grad = B0.T @ gX + B1.T @ gV + B2.T @ gA + Bw.T @ gXw
     return float(total), grad
+
+
+@njit(cache=True, error_model="numpy")
+def _sample_terms_and_gradient(X, V, A, ws, d, grad_d, bounds, wt, lim, k, sums, gX, gV, gA):
+    """Curvature, dynamics and obstacle terms of one spline and their gradients with respect
+    to the samples ``X``, ``V = C'``, ``A = C''`` (added into ``gX``, ``gV``, ``gA``).
+
+    ``wt`` = (w_curvature, w_dynamics, w_obstacle, w_length); ``lim`` = (v_cruise, v_max, v_min,
+    a_max, kappa_max); ``k`` = (margin, buffer, airspace scale, raw length, curvature
+    normaliser). ``sums`` receives (curvature, dynamics, obstacle, L). The formulas are those
+    of :func:`cost`, differentiated by hand; the length's share of the gradient (through
+    ``L`` in ``ds``, ``v`` and ``a``) is added in a last pass, once the dynamics total is known.
+    """
+    wc, wd, wo, wl = wt[0], wt[1], wt[2], wt[3]
+    vc, vmax, vmin, amax, kmax = lim[0], lim[1], lim[2], lim[3], lim[4]
+    m, b, air, Lr, cs = k[0], k[1], k[2], k[3], k[4]
+    S = X.shape[0]
+    L = 0.0
+    for s in range(S):
+        vv = V[s, 0] * V[s, 0] + V[s, 1] * V[s, 1] + V[s, 2] * V[s, 2]
+        L += ws[s] * max(math.sqrt(vv), 1e-9)
+    curvature, dynamics, obstacle, gl = 0.0, 0.0, 0.0, 0.0
+    for s in range(S):
+        v0, v1, v2 = V[s, 0], V[s, 1], V[s, 2]
+        a0, a1, a2 = A[s, 0], A[s, 1], A[s, 2]
+        sp = max(math.sqrt(v0 * v0 + v1 * v1 + v2 * v2), 1e-9)
+        ds = ws[s] * sp
+        va = v0 * a0 + v1 * a1 + v2 * a2
+        aa = a0 * a0 + a1 * a1 + a2 * a2
+        an = max(math.sqrt(aa), 1e-12)
+        sp2 = sp * sp
+        sp3 = sp2 * sp
+        h = max(sp2 * aa - va * va, 0.0)
+        rh = math.sqrt(h)
+        kappa = rh / sp3
+        inv = 1.0 / (2.0 * rh * sp3) if rh > 1e-12 else 0.0
+        # curvature: sum ws h / sp^5 * cs
+        q = cs * ws[s] / (sp2 * sp3)
+        curvature += q * h
+        # dynamics
+        vel = sp * vc / L
+        acc = an * vc * vc / (L * L)
+        r1 = max(vel / vmax - 1.0, 0.0)
+        r2 = max(acc / amax - 1.0, 0.0)
+        r3 = max(kappa / kmax - 1.0, 0.0)
+        r4 = max(1.0 - vel / vmin, 0.0)
+        f = r1 * r1 + r2 * r2 + r3 * r3 + r4 * r4
+        e = ds / L
+        dynamics += e * f
+        dvel = 2.0 * r1 / vmax - 2.0 * r4 / vmin
+        gl += e * (dvel * (-vel / L) + 2.0 * r2 * (-2.0 * acc / L) / amax)
+        # obstacle band and airspace
+        x = max(b + m - d[s], 0.0) / m
+        jmin, db = 0, X[s, 0] - bounds[0, 0]
+        for j in range(1, 6):
+            g = X[s, j] - bounds[j, 0] if j < 3 else bounds[j - 3, 1] - X[s, j - 3]
+            if g < db:
+                jmin, db = j, g
+        y = max(-db, 0.0) / air
+        pen = x * x * (1.0 + x * x) + y * y * (1.0 + y * y)
+        obstacle += pen * ds / m
+        dpen_x = (2.0 * x + 4.0 * x * x * x) * (-1.0 / m)
+        dpen_y = (2.0 * y + 4.0 * y * y * y) * (-1.0 / air)
+        cx = wo * ds / m
+        for i in range(3):
+            gX[s, i] += cx * dpen_x * grad_d[s, i]
+        gX[s, jmin % 3] += cx * dpen_y * (1.0 if jmin < 3 else -1.0)
+        # Gradients through V and A: kappa via h, speed via unit V.
+        cu = wd * (ws[s] * f / L + e * dvel * vc / L) + wo * ws[s] * pen / m
+        ck = wd * e * 2.0 * r3 / kmax
+        ca = wd * e * 2.0 * r2 * vc * vc / (L * L * amax) / an
+        for i in range(3):
+            vi, ai = V[s, i], A[s, i]
+            dh_dv = 2.0 * aa * vi - 2.0 * va * ai
+            dh_da = 2.0 * sp2 * ai - 2.0 * va * vi
+            dk_dv = dh_dv * inv - 3.0 * (kappa / sp2) * vi
+            dk_da = dh_da * inv
+            gV[s, i] += wc * q * (dh_dv - 5.0 * (h / sp2) * vi) + cu * vi / sp + ck * dk_dv
+            gA[s, i] += wc * q * dh_da + ca * ai + ck * dk_da
+    # L enters through ds = ws |V|: length, and dynamics through e, v and a.
+    gL = wl / Lr + wd * (-dynamics / L + gl)
+    for s in range(S):
+        sp = max(math.sqrt(V[s, 0] * V[s, 0] + V[s, 1] * V[s, 1] + V[s, 2] * V[s, 2]), 1e-9)
+        for i in range(3):
+            gV[s, i] += gL * ws[s] * V[s, i] / sp
+    sums[0], sums[1], sums[2], sums[3] = curvature, dynamics, obstacle, L
 
 
 def gradient_bases(problem: Problem, knots: np.ndarray, degree: int = 3) -> list[np.ndarray]:
