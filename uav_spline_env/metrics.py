@@ -86,10 +86,12 @@ def compute_metrics(scenario: Scenario, spline: Spline, limits: UavLimits) -> Me
         max_accel = float(limits.v_cruise_mps**2 * max_kappa)
     else:
         sp = np.sqrt(np.einsum("ij,ij->i", V, V))
-        bs = spline.to_scipy()
+        knots, c = spline.knots, spline.control_points
         # Refined like the clearance: a near-stall of the parametrisation can hide a sharp
         # hook between samples.
-        max_kappa = -_refined_min(lambda t: -_kappa(bs(t, 1), bs(t, 2)), u, -_kappa(V, A))
+        max_kappa = -_refined_min(
+            lambda t: -_kappa(*evaluate_batch(knots, c, t, k, 2)[1:]), u, -_kappa(V, A)
+        )
         max_speed = float(sp.max() / T)
         max_accel = float(np.sqrt(np.einsum("ij,ij->i", A, A).max()) / T**2)
     clearance = _min_clearance(scenario, spline, u, X)
@@ -162,5 +164,5 @@ def _min_clearance(scenario: Scenario, spline: Spline, u: np.ndarray, X: np.ndar
     else:
         measure = scenario.signed_distance
         d = measure(X)
-    bs = spline.to_scipy()
-    return _refined_min(lambda t: measure(bs(t)), u, d)
+    knots, c, k = spline.knots, spline.control_points, spline.degree
+    return _refined_min(lambda t: measure(evaluate_batch(knots, c, t, k, 0)[0]), u, d)
