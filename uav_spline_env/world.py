@@ -106,8 +106,12 @@ class Scenario:
         return np.asarray(self.bounds, dtype=float)
 
     def signed_distance(self, points: np.ndarray) -> np.ndarray:
-        """Least signed distance from each point to any obstacle surface, m; shape ``(...,)``."""
-        return self._field.signed_distance(points)
+        """Least signed distance from each point to any obstacle surface, m; shape ``(...,)``.
+
+        ``+inf`` without obstacles. Compiled: the clearance band of unlimited reach, whose one
+        cell lists every obstacle (:class:`ObstacleField` is the numpy brute force).
+        """
+        return self.clearance_band(np.inf).distance(points)
 
     def clearance_band(self, reach: float) -> ClearanceBand:
         """The :class:`ClearanceBand` of this scenario for ``reach`` (built once, then cached)."""
@@ -292,26 +296,24 @@ class ClearanceBand:
         Airspace, m; the grid covers it plus ``reach`` on every side (points beyond use the
         nearest edge cell).
     reach : float
-        Band width, m (buffer plus margin).
+        Band width, m (buffer plus margin); ``inf`` gives one cell listing every obstacle, so
+        the distance is exact everywhere (:meth:`Scenario.signed_distance`).
     cell : float
-        Cell size, m.
+        Cell size, m (unused with an unlimited reach).
     """
 
     def __init__(
         self, field: ObstacleField, bounds: np.ndarray, reach: float, cell: float = 25.0
     ) -> None:
         self.reach = float(reach)
-        self.cell = float(cell)
+        unlimited = self.reach == np.inf  # one cell listing every obstacle: exact everywhere
+        self.cell = np.inf if unlimited else float(cell)
         b = np.asarray(bounds, dtype=float)
-        self.origin = b[:2, 0] - reach
+        self.origin = b[:2, 0] if unlimited else b[:2, 0] - reach
         extent = b[:2, 1] + reach - self.origin
-        self.shape = tuple(int(v) for v in np.maximum(np.ceil(extent / cell), 1))
-        nx, ny = self.shape
-        lo = self.origin + cell * np.stack(
-            np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij"), -1
+        self.shape = (1, 1) if unlimited else tuple(
+            int(v) for v in np.maximum(np.ceil(extent / cell), 1)
         )
-        lo = lo.reshape(-1, 2)
-        hi = lo + cell
         # Every obstacle as a vertical extrusion of a rounded rectangle: centre (cx, cy),
         # half-sides (hx, hy), corner radius r, mid-height cz and half-height hz. A cylinder
         # is (hx, hy) = 0 with r its radius, a box has r = 0; one exact formula covers both.
@@ -325,13 +327,20 @@ class ClearanceBand:
             np.r_[field.cyl_hz, field.box_h[:, 2]],
         ]
         self.params = np.stack(cols) if len(field) else np.zeros((7, 0))
-        cx, cy, hx, hy, r = self.params[:5]
-        # Horizontal distance from each cell rectangle to each footprint's rectangle core,
-        # minus the corner radius: <= reach means the obstacle can be within reach.
-        o_lo, o_hi = np.c_[cx - hx, cy - hy], np.c_[cx + hx, cy + hy]
-        gap = _rect_gap(lo[:, None, :], hi[:, None, :], o_lo, o_hi) - r
+        if unlimited:
+            near = np.ones((1, len(field)), dtype=bool)
+        else:
+            nx, ny = self.shape
+            lo = self.origin + cell * np.stack(
+                np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij"), -1
+            ).reshape(-1, 2)
+            cx, cy, hx, hy, r = self.params[:5]
+            # Horizontal distance from each cell rectangle to each footprint's rectangle core,
+            # minus the corner radius: <= reach means the obstacle can be within reach.
+            o_lo, o_hi = np.c_[cx - hx, cy - hy], np.c_[cx + hx, cy + hy]
+            near = _rect_gap(lo[:, None, :], lo[:, None, :] + cell, o_lo, o_hi) - r <= reach
         # Candidate lists per cell in compressed form: cell i owns entries start[i]:start[i+1].
-        self.start, self.index = _compressed(gap <= reach)
+        self.start, self.index = _compressed(near)
         nx, ny = self.shape
         self._kernel_args = (
             *self.origin,
@@ -393,13 +402,20 @@ def _cell_of(x, y, ox, oy, inv_cell, nx, ny):
 
 
 @njit(cache=True)
+def _norm2(a, b):
+    # Not math.hypot: its overflow guard costs more than the rest of a distance, and
+    # coordinates in metres are nowhere near overflow.
+    return math.sqrt(a * a + b * b)
+
+
+@njit(cache=True)
 def _extruded_distance(x, y, z, prm, j):
     """Exact signed distance from a point to extruded rounded rectangle ``j`` of ``prm``."""
     qx = abs(x - prm[0, j]) - prm[2, j]
     qy = abs(y - prm[1, j]) - prm[3, j]
-    d2 = math.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0) - prm[4, j]
+    d2 = _norm2(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0) - prm[4, j]
     qz = abs(z - prm[5, j]) - prm[6, j]
-    return math.hypot(max(d2, 0.0), max(qz, 0.0)) + min(max(d2, qz), 0.0)
+    return _norm2(max(d2, 0.0), max(qz, 0.0)) + min(max(d2, qz), 0.0)
 
 
 @njit(cache=True)
@@ -443,7 +459,7 @@ def _extruded_gradient(x, y, z, prm, j, g):
     sz = 1.0 if dz >= 0.0 else -1.0
     qx, qy = abs(dx) - prm[2, j], abs(dy) - prm[3, j]
     ex, ey = max(qx, 0.0), max(qy, 0.0)
-    n2 = math.hypot(ex, ey)
+    n2 = _norm2(ex, ey)
     # 2D (rounded rectangle) part: outward from the core, or toward the nearest side inside it.
     if n2 > 0.0:
         g2x, g2y = ex * sx / n2, ey * sy / n2
@@ -454,7 +470,7 @@ def _extruded_gradient(x, y, z, prm, j, g):
     d2 = n2 + min(max(qx, qy), 0.0) - prm[4, j]
     qz = abs(dz) - prm[6, j]
     e2, ez = max(d2, 0.0), max(qz, 0.0)
-    n = math.hypot(e2, ez)
+    n = _norm2(e2, ez)
     if n > 0.0:
         w2, wz = e2 / n, ez / n
     elif d2 >= qz:

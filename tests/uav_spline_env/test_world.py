@@ -166,3 +166,21 @@ def test_scenario_pickles_and_bounds_distance():
     p = np.array([[50.0, 60.0, 10.0], [-1.0, 50.0, 10.0]])
     np.testing.assert_allclose(s2.signed_distance(p), s.signed_distance(p))
     np.testing.assert_allclose(s.bounds_distance(p), [10.0, -1.0])
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 10_000))
+def test_scenario_signed_distance_is_the_brute_force_everywhere(seed):
+    rng = np.random.default_rng(seed)
+    obs = [
+        Cylinder(tuple(rng.uniform(0, 400, 2)), float(rng.uniform(2, 40)), (0.0, 90.0))
+        for _ in range(rng.integers(0, 6))
+    ] + [
+        Box(tuple(lo), tuple(lo + rng.uniform(5, 80, 3)))
+        for lo in rng.uniform(0, 380, (rng.integers(0, 6), 3)) * [1, 1, 0]
+    ]
+    s = Scenario("s", ((0, 400), (0, 400), (0, 120)), (0, 0, 10), (400, 400, 20), 5.0, tuple(obs))
+    # Far outside the airspace too, and inside obstacles (negative distances).
+    p = rng.uniform([-500, -500, -50], [900, 900, 200], size=(2000, 3))
+    want = ObstacleField(obs).signed_distance(p)
+    np.testing.assert_allclose(s.signed_distance(p), want, rtol=1e-12, atol=1e-9)
