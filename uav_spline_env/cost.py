@@ -107,10 +107,6 @@ def _knot_term(knots: np.ndarray, degree: int) -> np.ndarray:
     return np.einsum("...i,...i->...", r, r) * (1.0 / r.shape[-1])
 
 
-def _penalty(x: np.ndarray) -> np.ndarray:
-    return x * x * (1.0 + x * x)
-
-
 def _terms_from_samples(
     problem: Problem,
     points: np.ndarray,
