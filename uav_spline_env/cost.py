@@ -317,18 +317,14 @@ def cost_and_gradient(
         d,
         grad_d,
         problem.scenario.bounds_array,
-        np.array([w.curvature, w.dynamics, w.obstacle, w.length]),
-        np.array(
-            [lim.v_cruise_mps, lim.v_max_mps, lim.v_min_mps, lim.a_max_mps2, lim.kappa_max_per_m]
-        ),
-        np.array(
-            [
-                cfg.clearance_margin_m,
-                problem.scenario.buffer,
-                cfg.airspace_scale_m,
-                problem.raw_length_m,
-                1.0 / (cfg.curvature_scale_per_m**2 * problem.raw_length_m),
-            ]
+        (w.curvature, w.dynamics, w.obstacle, w.length),
+        (lim.v_cruise_mps, lim.v_max_mps, lim.v_min_mps, lim.a_max_mps2, lim.kappa_max_per_m),
+        (
+            cfg.clearance_margin_m,
+            problem.scenario.buffer,
+            cfg.airspace_scale_m,
+            problem.raw_length_m,
+            problem.curvature_norm,
         ),
         sums,
         gX,
@@ -367,15 +363,17 @@ def _sample_terms_and_gradient(X, V, A, ws, d, grad_d, bounds, wt, lim, k, sums,
     vc, vmax, vmin, amax, kmax = lim[0], lim[1], lim[2], lim[3], lim[4]
     m, b, air, Lr, cs = k[0], k[1], k[2], k[3], k[4]
     S = X.shape[0]
+    speed = np.empty(S)
     L = 0.0
     for s in range(S):
         vv = V[s, 0] * V[s, 0] + V[s, 1] * V[s, 1] + V[s, 2] * V[s, 2]
-        L += ws[s] * max(math.sqrt(vv), 1e-9)
+        speed[s] = max(math.sqrt(vv), 1e-9)
+        L += ws[s] * speed[s]
     curvature, dynamics, obstacle, gl = 0.0, 0.0, 0.0, 0.0
     for s in range(S):
         v0, v1, v2 = V[s, 0], V[s, 1], V[s, 2]
         a0, a1, a2 = A[s, 0], A[s, 1], A[s, 2]
-        sp = max(math.sqrt(v0 * v0 + v1 * v1 + v2 * v2), 1e-9)
+        sp = speed[s]
         ds = ws[s] * sp
         va = v0 * a0 + v1 * a1 + v2 * a2
         aa = a0 * a0 + a1 * a1 + a2 * a2
@@ -432,9 +430,8 @@ def _sample_terms_and_gradient(X, V, A, ws, d, grad_d, bounds, wt, lim, k, sums,
     # L enters through ds = ws |V|: length, and dynamics through e, v and a.
     gL = wl / Lr + wd * (-dynamics / L + gl)
     for s in range(S):
-        sp = max(math.sqrt(V[s, 0] * V[s, 0] + V[s, 1] * V[s, 1] + V[s, 2] * V[s, 2]), 1e-9)
         for i in range(3):
-            gV[s, i] += gL * ws[s] * V[s, i] / sp
+            gV[s, i] += gL * ws[s] * V[s, i] / speed[s]
     sums[0], sums[1], sums[2], sums[3] = curvature, dynamics, obstacle, L
 
 

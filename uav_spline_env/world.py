@@ -356,7 +356,7 @@ class ClearanceBand:
         """Banded least signed distance, shape ``points.shape[:-1]`` (see class notes)."""
         flat, shape = _flat_points(points)
         out = np.empty(len(flat))
-        _band_distance(flat, *self._kernel_args, out)
+        _band_query(flat, *self._kernel_args, out, np.empty((0, 3)))
         return out.reshape(shape)
 
     def distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -372,7 +372,7 @@ class ClearanceBand:
         flat, shape = _flat_points(points)
         out = np.empty(len(flat))
         grad = np.zeros((len(flat), 3))
-        _band_distance_and_gradient(flat, *self._kernel_args, out, grad)
+        _band_query(flat, *self._kernel_args, out, grad)
         return out.reshape(shape), grad.reshape(shape + (3,))
 
 
@@ -419,21 +419,10 @@ def _extruded_distance(x, y, z, prm, j):
 
 
 @njit(cache=True)
-def _band_distance(points, ox, oy, inv_cell, nx, ny, start, index, prm, out):
-    for i in range(points.shape[0]):
-        x, y, z = points[i, 0], points[i, 1], points[i, 2]
-        if not (x == x and y == y and z == z):  # NaN: no cell to look in
-            out[i] = np.nan
-            continue
-        cell = _cell_of(x, y, ox, oy, inv_cell, nx, ny)
-        best = np.inf
-        for e in range(start[cell], start[cell + 1]):
-            best = min(best, _extruded_distance(x, y, z, prm, index[e]))
-        out[i] = best
-
-
-@njit(cache=True)
-def _band_distance_and_gradient(points, ox, oy, inv_cell, nx, ny, start, index, prm, out, grad):
+def _band_query(points, ox, oy, inv_cell, nx, ny, start, index, prm, out, grad):
+    """Banded distance of each point into ``out``; with ``grad`` of shape ``(N, 3)`` (not
+    ``(0, 3)``) also the nearest candidate's gradient."""
+    with_grad = grad.shape[0] > 0
     for i in range(points.shape[0]):
         x, y, z = points[i, 0], points[i, 1], points[i, 2]
         if not (x == x and y == y and z == z):  # NaN: no cell to look in
@@ -446,7 +435,8 @@ def _band_distance_and_gradient(points, ox, oy, inv_cell, nx, ny, start, index, 
             d = _extruded_distance(x, y, z, prm, j)
             if d < best:  # strict: the first candidate attaining the minimum gives the gradient
                 best = d
-                _extruded_gradient(x, y, z, prm, j, grad[i])
+                if with_grad:
+                    _extruded_gradient(x, y, z, prm, j, grad[i])
         out[i] = best
 
 
