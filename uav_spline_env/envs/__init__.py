@@ -5,7 +5,8 @@
   ``vector_entry_point`` is :class:`~uav_spline_env.envs.vector.UavSplineVectorEnv`.
 * ``UavSplinePlace-v0`` — :class:`~uav_spline_env.envs.uav_spline_place.UavSplinePlaceEnv`,
   one-shot knot placement (one action places every interior knot);
-  :func:`~uav_spline_env.envs.uav_spline_place.knots_from_action` is its action map.
+  :func:`~uav_spline_env.envs.uav_spline_place.knots_from_action` is its action map and
+  :func:`~uav_spline_env.envs.uav_spline_place.action_from_knots` its inverse.
 
 Both are registered by ``import uav_spline_env`` (:func:`register_envs`). The env modules are
 imported lazily, on first attribute access or by ``gymnasium.make``.
@@ -21,6 +22,7 @@ __all__ = [
     "UavSplineEnv",
     "UavSplinePlaceEnv",
     "UavSplineVectorEnv",
+    "action_from_knots",
     "knots_from_action",
     "register_envs",
 ]
@@ -40,6 +42,7 @@ ENV_IDS: dict[str, dict[str, Any]] = {
 _LAZY = {
     "UavSplineEnv": "uav_spline_env.envs.uav_spline",
     "UavSplinePlaceEnv": "uav_spline_env.envs.uav_spline_place",
+    "action_from_knots": "uav_spline_env.envs.uav_spline_place",
     "knots_from_action": "uav_spline_env.envs.uav_spline_place",
     "UavSplineVectorEnv": "uav_spline_env.envs.vector",
 }

@@ -33,6 +33,7 @@ from uav_spline_env.problem import Problem
 __all__ = [
     "DEFAULT_ALPHA",
     "UavSplinePlaceEnv",
+    "action_from_knots",
     "knots_from_action",
     "observation",
     "observation_layout",
@@ -89,6 +90,49 @@ def knots_from_action(
     gaps = np.diff(base, prepend=0.0, append=1.0) * np.exp(alpha * a)
     gaps /= gaps.sum(axis=-1, keepdims=True)
     return problem.repair(np.cumsum(gaps, axis=-1)[..., :-1])
+
+
+def action_from_knots(
+    problem: Problem,
+    interior: np.ndarray,
+    alpha: float = DEFAULT_ALPHA,
+    base_knots: np.ndarray | None = None,
+) -> np.ndarray:
+    """The residual action that places given interior knots: the inverse of
+    :func:`knots_from_action`.
+
+    The action map is invariant to adding a constant to every entry (the gaps are
+    renormalised), so the constant is chosen to centre the entries' range on 0.
+    ``knots_from_action(problem, action_from_knots(problem, t))`` returns ``t`` whenever every
+    entry lies in [-1, 1] and ``t`` is repaired; larger entries mark gap ratios beyond
+    ``exp(2 * alpha)`` that the action space cannot reach (the env clips them).
+
+    Parameters
+    ----------
+    problem : Problem
+    interior : array_like, shape (q,) or (P, q)
+        Strictly increasing interior knots in (0, 1), e.g. a GA result.
+    alpha : float
+        Log-scale of the residual (> 0).
+    base_knots : ndarray, shape (q,), optional
+        Default ``problem.chord_knots()``.
+
+    Returns
+    -------
+    ndarray, shape (q + 1,) or (P, q + 1)
+        float64, not clipped.
+    """
+    if not alpha > 0:
+        raise ValueError(f"alpha must be > 0, got {alpha!r}")
+    base = problem.chord_knots() if base_knots is None else np.asarray(base_knots, dtype=float)
+    t = np.asarray(interior, dtype=np.float64)
+    if t.shape[-1:] != base.shape or t.ndim > 2:
+        raise ValueError(f"knots must have shape {base.shape} or (P, {base.size}), got {t.shape}")
+    gaps = np.diff(t, prepend=0.0, append=1.0, axis=-1)
+    if not (gaps > 0).all():
+        raise ValueError("knots must be strictly increasing inside (0, 1)")
+    a = np.log(gaps / np.diff(base, prepend=0.0, append=1.0)) / alpha
+    return a - 0.5 * (a.max(axis=-1, keepdims=True) + a.min(axis=-1, keepdims=True))
 
 
 def observation_layout(n_interior: int, n_bins: int) -> dict[str, slice]:

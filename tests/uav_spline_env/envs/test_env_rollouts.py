@@ -13,7 +13,11 @@ from hypothesis.extra.numpy import arrays
 
 from uav_spline_env.envs.scenario_source import prepare
 from uav_spline_env.envs.uav_spline import UavSplineEnv
-from uav_spline_env.envs.uav_spline_place import UavSplinePlaceEnv, knots_from_action
+from uav_spline_env.envs.uav_spline_place import (
+    UavSplinePlaceEnv,
+    action_from_knots,
+    knots_from_action,
+)
 from uav_spline_env.scenarios import paper_like
 
 MODES = ("knots", "control_points", "both")
@@ -192,3 +196,25 @@ def test_knots_from_action_zero_and_batch(problem) -> None:
         knots_from_action(problem, np.r_[0, 0, np.nan, np.zeros(8)])
     with pytest.raises(ValueError, match="shape"):
         knots_from_action(problem, np.zeros(10))
+
+
+@settings(max_examples=100, deadline=None, derandomize=True)
+@given(a=arrays(np.float64, (11,), elements=st.floats(-0.4, 0.4)), alpha=st.floats(0.5, 3.0))
+def test_action_from_knots_inverts_the_action_map(problem, a, alpha) -> None:
+    t = knots_from_action(problem, a, alpha)
+    back = action_from_knots(problem, t, alpha)
+    # Up to the free constant, and exactly where repair left the knots alone.
+    assert abs(back.max() + back.min()) < 1e-9
+    np.testing.assert_allclose(knots_from_action(problem, back, alpha), t, atol=1e-12)
+    if (np.diff(np.r_[0.0, t, 1.0]) > problem.min_gap + 1e-9).all():
+        np.testing.assert_allclose(back - back.mean(), a - a.mean(), atol=1e-9)
+
+
+def test_action_from_knots_batch_and_errors(problem) -> None:
+    chord = problem.chord_knots()
+    np.testing.assert_allclose(action_from_knots(problem, np.stack([chord, chord])), 0.0,
+                               atol=1e-12)
+    with pytest.raises(ValueError, match="increasing"):
+        action_from_knots(problem, chord[::-1])
+    with pytest.raises(ValueError, match="shape"):
+        action_from_knots(problem, chord[:-1])
