@@ -176,7 +176,8 @@ def _mean_ci(values: Sequence[float]) -> tuple[float, float]:
     x = np.asarray(values, dtype=float)
     if len(x) == 0:
         return float("nan"), float("nan")
-    if len(x) < 2:
+    if len(x) < 2 or not np.isfinite(x).all():
+        # No interval for one value, nor for an infinite one (min clearance without obstacles).
         return float(x.mean()), float("nan")
     half = stats.t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x))
     return float(x.mean()), float(half)

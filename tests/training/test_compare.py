@@ -1,6 +1,7 @@
 """`uav-spline compare`: outputs, resuming, bad input, the Table-2 summary."""
 
 import csv
+import dataclasses
 import json
 
 import numpy as np
@@ -14,6 +15,7 @@ from training.report import COLUMNS, _mean_ci, format_markdown, read_rows
 from uav_spline_env.cost import TERMS
 from uav_spline_env.io import save_scenario
 from uav_spline_env.scenarios import wall_gap
+from uav_spline_env.solution import read_solution
 
 CHEAP = "uniform,chord"
 
@@ -136,3 +138,19 @@ def test_summary_interval_and_change_vs_chord():
     line = next(s for s in text.splitlines() if s.startswith("| ga+refine |"))
     assert "-10.0 %" in line and "-80.0 %" in line and "100 %" in line
     assert "10.000*" in text
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_compare_on_a_scenario_without_obstacles(tmp_path):
+    d = tmp_path / "scenarios"
+    d.mkdir()
+    empty = dataclasses.replace(wall_gap(), name="empty", obstacles=())
+    save_scenario(empty, d / "empty.json")
+    out = tmp_path / "run"
+    assert _compare(d, out, CHEAP, "--seeds", "2") == 0
+    rows = _csv(out / "results.csv")
+    assert len(rows) == 4
+    assert all(float(r["min_clearance_m"]) == np.inf and r["collision_free"] == "True"
+               for r in rows)
+    sol = read_solution(out / "solutions" / "empty__chord__seed0.json")
+    assert sol.evaluation.metrics.min_clearance_m == np.inf
