@@ -186,6 +186,12 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     # Small MLPs: one thread is fastest and leaves the other cores to the env workers.
     torch.set_num_threads(1)
     out = Path(cfg.out)
+    previous = latest_checkpoint(out) if resume else None
+    if resume and previous is None and (out / "model.zip").exists():
+        previous = (out / "model.zip", out / "vecnormalize.pkl", -1)
+    if resume and previous is None:
+        # Before anything is created: a mistyped --out leaves no folder behind.
+        raise InputError(f"--resume: no checkpoint in {out}")
     out.mkdir(parents=True, exist_ok=True)
     norm = hp.get("normalize", False)
     norm_kwargs = (
@@ -202,11 +208,6 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         norm_reward=False,
         gamma=gamma,
     )
-    previous = latest_checkpoint(out) if resume else None
-    if resume and previous is None and (out / "model.zip").exists():
-        previous = (out / "model.zip", out / "vecnormalize.pkl", -1)
-    if resume and previous is None:
-        raise InputError(f"--resume: no checkpoint in {out}")
     if previous is not None:
         model_path, stats_path, _ = previous
         venv = VecNormalize.load(str(stats_path), venv)

@@ -78,3 +78,5 @@ def test_train_rejects_bad_input(tmp_path, capsys):
     assert "Nope-v0" in capsys.readouterr().err
     assert main(["train", "--algo", "dqn", "--out", str(tmp_path)]) == 2
     assert main(["train", "--resume", "--out", str(tmp_path / "empty")]) == 2
+    assert "no checkpoint" in capsys.readouterr().err
+    assert not (tmp_path / "empty").exists()  # nothing created for a mistyped --out
