@@ -293,11 +293,11 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out: {out} exists and is not a folder")
+    # Plan once here: planner errors surface before anything is written, and workers never
+    # replan.
+    problems = {s.name: Problem.from_scenario(s) for s in scenarios}
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / "results.csv"
-
-    # Plan once here (planner errors surface before any work; workers never replan).
-    problems = {s.name: Problem.from_scenario(s) for s in scenarios}
     rows = read_rows(csv_path)
     tasks, pending = [], []
     for s in scenarios:

@@ -269,6 +269,9 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
     )
     for field in ("start", "goal"):
         _check_endpoint(chk, field, data[field], scenario)
+    if scenario.start == scenario.goal:
+        # No mission: the straightness ratio L / |goal - start| is undefined.
+        raise chk.error("goal", f"must differ from start, got {_show(data['goal'])}")
     return scenario
 
 

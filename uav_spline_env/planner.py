@@ -778,11 +778,13 @@ def densify(points: np.ndarray, max_spacing: float) -> np.ndarray:
 
 def _check_endpoint(scenario: Scenario, label: str, point: np.ndarray) -> float:
     if not np.all(np.isfinite(point)) or scenario.bounds_distance(point) < 0:
-        raise PlanningError(f"{label} {tuple(point.tolist())} lies outside the airspace bounds")
+        raise PlanningError(
+            f"{scenario.name}: {label} {tuple(point.tolist())} lies outside the airspace bounds"
+        )
     clearance = float(scenario.signed_distance(point))
     if clearance < scenario.buffer + _EPS:
         raise PlanningError(
-            f"{label} {tuple(point.tolist())} has clearance {clearance:.3f} m "
+            f"{scenario.name}: {label} {tuple(point.tolist())} has clearance {clearance:.3f} m "
             f"< buffer {scenario.buffer:g} m"
         )
     return clearance
@@ -860,11 +862,13 @@ def _plan_uncached(scenario: Scenario, config: PlannerConfig) -> np.ndarray:
         return result
     if not tried:
         raise PlanningError(
-            f"no resolution between {config.resolution_m:g} m and {config.min_resolution_m:g} m "
+            f"{scenario.name}: no resolution between {config.resolution_m:g} m and "
+            f"{config.min_resolution_m:g} m "
             f"fits max_cells={config.max_cells}"
         )
     raise PlanningError(
-        f"no collision-free path from start to goal at resolution {tried[0]:g} m "
+        f"{scenario.name}: no collision-free path from start to goal at resolution "
+        f"{tried[0]:g} m "
         f"(retried down to {tried[-1]:g} m; start or goal enclosed?)"
     )
 

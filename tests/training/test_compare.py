@@ -16,6 +16,7 @@ from uav_spline_env.cost import TERMS
 from uav_spline_env.io import save_scenario
 from uav_spline_env.scenarios import wall_gap
 from uav_spline_env.solution import read_solution
+from uav_spline_env.world import Box
 
 CHEAP = "uniform,chord"
 
@@ -113,6 +114,18 @@ def test_bad_scenario_file_exits_2_naming_it(tmp_path, capsys):
     empty.mkdir()
     assert _compare(empty, tmp_path / "o") == 2
     assert "no *.json" in capsys.readouterr().err
+
+
+def test_unplannable_scenario_exits_2_naming_it_and_writes_nothing(tmp_path, capsys):
+    d = tmp_path / "sc"
+    d.mkdir()
+    wall = Box(min=(1000.0, 0.0, 0.0), max=(1050.0, 2000.0, 500.0))  # no way around
+    save_scenario(dataclasses.replace(wall_gap(), name="sealed", obstacles=(wall,)),
+                  d / "sealed.json")
+    assert _compare(d, tmp_path / "o") == 2
+    err = capsys.readouterr().err.strip()
+    assert "sealed: no collision-free path" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "o").exists()
 
 
 def test_unavailable_methods_are_left_out_of_the_default_list(monkeypatch, caplog):

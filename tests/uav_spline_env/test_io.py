@@ -328,6 +328,10 @@ def test_bounds_shape_and_order(tmp_path: Path, bounds: object, field: str) -> N
     refused(tmp_path, edited(bounds=bounds), f": {field}")
 
 
+def test_goal_equal_to_start_refused(tmp_path: Path) -> None:
+    refused(tmp_path, edited(goal=[0, 0, 20]), ": goal: must differ from start, got [0, 0, 20]")
+
+
 def test_negative_buffer(tmp_path: Path) -> None:
     refused(tmp_path, edited(buffer=-1), ": buffer: must be a number >= 0, got -1")
 
