@@ -98,6 +98,8 @@ class KnotPolicy:
         Its ``env_kwargs`` (from ``config.json``).
     actor : tuple, optional
         The actor as numpy layers (:func:`numpy_actor`); None infers with torch.
+    algo : str
+        ``"ppo"`` (a Gaussian over actions) or ``"sac"`` (a tanh-squashed Gaussian).
     """
 
     model: Any
@@ -112,6 +114,7 @@ class KnotPolicy:
     env_id: str = "UavSplinePlace-v0"
     env_kwargs: dict = field(default_factory=dict)
     actor: tuple | None = None
+    algo: str = "ppo"
 
     def action_distribution(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mean and standard deviation of the policy's Gaussian at one raw observation.
@@ -124,7 +127,8 @@ class KnotPolicy:
         Returns
         -------
         mean, std : ndarray, shape (A,)
-            Before the env's clipping to [-1, 1].
+            Before the env's clipping to [-1, 1] (for SAC, before its tanh squashing:
+            :meth:`deterministic_action` applies it).
         """
         obs = np.clip((obs - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon),
                       -self.clip_obs, self.clip_obs)
@@ -140,13 +144,20 @@ class KnotPolicy:
             return x, np.exp(log_std)
         import torch
 
+        x = torch.as_tensor(obs[None], dtype=torch.float32)
         with torch.no_grad():
-            dist = self.model.policy.get_distribution(
-                torch.as_tensor(obs[None], dtype=torch.float32)
-            )
-            mean = dist.distribution.mean.numpy()[0].astype(float)
-            std = dist.distribution.stddev.numpy()[0].astype(float)
-        return mean, std
+            if self.algo == "sac":
+                mean_t, log_std_t, _ = self.model.actor.get_action_dist_params(x)
+                mean, std = mean_t.numpy()[0], np.exp(log_std_t.numpy()[0])
+            else:
+                dist = self.model.policy.get_distribution(x).distribution
+                mean, std = dist.mean.numpy()[0], dist.stddev.numpy()[0]
+        return mean.astype(float), std.astype(float)
+
+    def deterministic_action(self, obs: np.ndarray) -> np.ndarray:
+        """The policy's deterministic action at one raw observation, shape (A,)."""
+        mean, _ = self.action_distribution(obs)
+        return np.tanh(mean) if self.algo == "sac" else mean
 
     def sample_knots(
         self, problem: Problem, n: int, rng: np.random.Generator, temperature: float = 1.0
@@ -171,6 +182,8 @@ class KnotPolicy:
         mean, std = self.action_distribution(obs)
         actions = np.repeat(mean[None], n, axis=0)
         actions[1:] += temperature * std * rng.standard_normal((n - 1, mean.size))
+        if self.algo == "sac":
+            np.tanh(actions, out=actions)
         np.clip(actions, -1.0, 1.0, out=actions)
         return knots_from_action(problem, actions, self.alpha, base_knots=entry.chord_knots)
 
@@ -223,9 +236,15 @@ def load_policy(model_dir: str | Path | None = None) -> KnotPolicy:
     folder = zip_path.parent
     if not zip_path.exists():
         raise SolverUnavailable(f"no trained policy at {zip_path}")
-    from stable_baselines3 import PPO
+    from stable_baselines3 import PPO, SAC
 
-    model = PPO.load(str(zip_path), device="cpu")
+    cfg_path = folder / "config.json"
+    cfg = json.loads(cfg_path.read_text()) if cfg_path.exists() else {}
+    algo = str(cfg.get("algo", "ppo"))
+    algo_cls = {"ppo": PPO, "sac": SAC}.get(algo)
+    if algo_cls is None:
+        raise SolverUnavailable(f"policy {zip_path}: unsupported algorithm {algo!r} (ppo or sac)")
+    model = algo_cls.load(str(zip_path), device="cpu")
     dim = int(np.prod(model.observation_space.shape))
     mean, var, clip_obs, eps = np.zeros(dim), np.ones(dim), np.inf, 0.0
     stats = folder / "vecnormalize.pkl"
@@ -235,12 +254,8 @@ def load_policy(model_dir: str | Path | None = None) -> KnotPolicy:
         if norm.norm_obs:
             mean, var = norm.obs_rms.mean, norm.obs_rms.var
             clip_obs, eps = float(norm.clip_obs), float(norm.epsilon)
-    env_id, env_kwargs = "UavSplinePlace-v0", {}
-    cfg_path = folder / "config.json"
-    if cfg_path.exists():
-        cfg = json.loads(cfg_path.read_text())
-        env_id = str(cfg.get("env_id", env_id))
-        env_kwargs = dict(cfg.get("hyperparams", {}).get("env_kwargs", {}) or {})
+    env_id = str(cfg.get("env_id", "UavSplinePlace-v0"))
+    env_kwargs = dict(cfg.get("hyperparams", {}).get("env_kwargs", {}) or {})
     n_control = int(env_kwargs.get("n_control", 14))
     n_bins = int(env_kwargs.get("n_bins", 16))
     alpha = float(env_kwargs.get("alpha", DEFAULT_ALPHA))
@@ -252,9 +267,9 @@ def load_policy(model_dir: str | Path | None = None) -> KnotPolicy:
             f"policy {zip_path} observes {dim} entries, {env_id} here has {expected} "
             "(the observation changed since it was trained): retrain it"
         )
+    actor = numpy_actor(model.policy) if algo == "ppo" else None
     return KnotPolicy(model, np.asarray(mean, float), np.asarray(var, float), clip_obs, eps,
-                      n_control, n_bins, alpha, folder, env_id, env_kwargs,
-                      numpy_actor(model.policy))
+                      n_control, n_bins, alpha, folder, env_id, env_kwargs, actor, algo)
 
 
 @dataclass(frozen=True)
@@ -282,6 +297,11 @@ class PPOSolver:
                 f"policy {policy.path} was trained on {policy.env_id}, not UavSplinePlace-v0"
             )
         object.__setattr__(self, "policy", policy)
+
+    @property
+    def n_control(self) -> int:
+        """Control points the policy places knots for (problems must have as many)."""
+        return self.policy.n_control
 
     def best_knots(self, problem: Problem, rng: np.random.Generator) -> tuple[np.ndarray, int]:
         """The lowest-J of the policy's ``samples`` knot vectors, and how many were scored."""
@@ -323,6 +343,11 @@ class PPORefineSolver:
                            temperature=self.temperature)
         object.__setattr__(self, "placer", placer)
 
+    @property
+    def n_control(self) -> int:
+        """Control points the policy places knots for (problems must have as many)."""
+        return self.placer.n_control
+
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
         knots, scored = self.placer.best_knots(problem, np.random.default_rng(seed))
@@ -363,6 +388,11 @@ class PPOGASolver:
                            temperature=self.temperature)
         object.__setattr__(self, "placer", placer)
 
+    @property
+    def n_control(self) -> int:
+        """Control points the policy places knots for (problems must have as many)."""
+        return self.placer.n_control
+
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
         rng = np.random.default_rng(seed)
@@ -400,14 +430,18 @@ class PPORefineEnvSolver:
         object.__setattr__(self, "policy", policy)
         object.__setattr__(self, "env", UavSplineEnv(**env_kwargs, info_metrics="never"))
 
+    @property
+    def n_control(self) -> int:
+        """Control points the policy moves (problems must have as many)."""
+        return self.policy.n_control
+
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
         env = self.env
         obs, info = env.reset(seed=seed, options={"problem": problem})
         best, best_j, history = env.current_spline(), info["J"], [info["J"]]
         for _ in range(env.horizon):
-            action, _ = self.policy.action_distribution(obs)
-            obs, _, terminated, truncated, info = env.step(action)
+            obs, _, terminated, truncated, info = env.step(self.policy.deterministic_action(obs))
             if info["J"] < best_j:
                 best, best_j = env.current_spline(), info["J"]
             history.append(best_j)

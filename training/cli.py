@@ -25,17 +25,35 @@ def _smooth(args: argparse.Namespace) -> int:
     from uav_spline_env.problem import Problem
     from uav_spline_env.solution import write_solution
 
+    try:
+        spline = SplineConfig(n_control=args.n_control)
+    except ValueError as exc:
+        raise InputError(f"--n-control: {exc}") from None
+    try:
+        cost_config = preset(args.preset)
+    except ValueError as exc:
+        raise InputError(f"--preset: {exc}") from None
+    out = Path(args.out)
+    if out.is_dir() or any(p.exists() and not p.is_dir() for p in out.parents):
+        raise InputError(f"--out: cannot write a file at {out}")
     scenario = load_scenario(args.scenario)
     try:
         solver = make_solver(args.method)
     except KeyError as exc:
         raise InputError(f"--method: {exc.args[0]}") from None
-    problem = Problem.from_scenario(
-        scenario, spline=SplineConfig(n_control=args.n_control), cost_config=preset(args.preset)
-    )
+    trained = getattr(solver, "n_control", None)  # learned solvers fix it
+    if trained is not None and trained != args.n_control:
+        raise InputError(
+            f"--n-control: method {args.method} was trained for {trained} control points, "
+            f"got {args.n_control}"
+        )
+    problem = Problem.from_scenario(scenario, spline=spline, cost_config=cost_config)
     warm_up()  # kernels compiled or loaded before the solver's clock starts
     solution = solver.solve(problem, seed=args.seed)
-    write_solution(args.out, solution)
+    try:
+        write_solution(out, solution)
+    except OSError as exc:
+        raise InputError(f"--out: cannot write {out} ({exc.strerror or exc})") from None
     print(format_summary(solution))
     return 0
 

@@ -39,12 +39,13 @@ def evaluate_policy(model_dir: Path, scenarios, samples: int = 1) -> list[dict[s
     from uav_spline_env.problem import Problem
 
     try:
-        if load_policy(str(model_dir)).env_id == "UavSpline-v0":
+        policy = load_policy(str(model_dir))
+        if policy.env_id == "UavSpline-v0":
             if samples != 1:
                 raise InputError("--samples: a UavSpline-v0 policy is rolled out deterministically")
-            solver = PPORefineEnvSolver(model_dir=str(model_dir))
+            solver = PPORefineEnvSolver(name=f"{policy.algo}-refine-env", model_dir=str(model_dir))
         else:
-            solver = PPOSolver(model_dir=str(model_dir), samples=samples)
+            solver = PPOSolver(name=policy.algo, model_dir=str(model_dir), samples=samples)
     except SolverUnavailable as exc:
         raise InputError(f"--model: {exc}") from None
     chord = ChordSolver()
@@ -65,7 +66,7 @@ def _format(rows: list[dict[str, object]]) -> str:
     lines = ["  ".join(f"{h:>12s}" for h in head)]
     for r in rows:
         j, jc = float(r["cost_total"]), float(r["chord_cost_total"])
-        vals = (str(r["scenario"]), f"{j:.3f}", f"{jc:.3f}", f"{j / jc:.3f}",
+        vals = (str(r["scenario"]), f"{j:.3f}", f"{jc:.3f}", f"{j / jc:.3g}",
                 f"{r['length_m']:.1f}", f"{r['max_curvature_per_m']:.4f}",
                 f"{r['straightness_ratio']:.4f}", f"{r['min_clearance_m']:.2f}",
                 str(r["collision_free"]), f"{1e3 * float(r['compute_time_s']):.2f}")
@@ -77,7 +78,7 @@ def _format(rows: list[dict[str, object]]) -> str:
         ratio = np.array([float(r["cost_total"]) / float(r["chord_cost_total"]) for r in rows])
         free = sum(bool(r["collision_free"]) for r in rows)
         lines.append(
-            f"{n} scenarios: median J/chord {np.median(ratio):.3f}, better than chord on "
+            f"{n} scenarios: median J/chord {np.median(ratio):.3g}, better than chord on "
             f"{int((ratio < 1).sum())}/{n}, collision-free {free}/{n}, mean time "
             f"{1e3 * np.mean([float(r['compute_time_s']) for r in rows]):.2f} ms"
         )

@@ -7,6 +7,7 @@ The defaults describe a small multirotor flying the paper's 2000 x 2000 x 500 m 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from numbers import Integral
 
 __all__ = ["PRESETS", "CostConfig", "CostWeights", "SplineConfig", "UavLimits", "preset"]
 
@@ -105,6 +106,15 @@ class SplineConfig:
     n_control: int = 14
     parameterization: str = "chord"
     min_gap_fraction: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.degree, Integral) and self.degree >= 1):
+            raise ValueError(f"degree must be an integer >= 1, got {self.degree!r}")
+        if not (isinstance(self.n_control, Integral) and self.n_control >= self.degree + 1):
+            raise ValueError(
+                f"n_control must be an integer >= degree + 1 = {self.degree + 1}, "
+                f"got {self.n_control!r}"
+            )
 
 
 #: Mission presets after the paper's section 2.4.

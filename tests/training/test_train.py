@@ -80,3 +80,34 @@ def test_train_rejects_bad_input(tmp_path, capsys):
     assert main(["train", "--resume", "--out", str(tmp_path / "empty")]) == 2
     assert "no checkpoint" in capsys.readouterr().err
     assert not (tmp_path / "empty").exists()  # nothing created for a mistyped --out
+
+
+@pytest.mark.parametrize("env_id", ["UavSplinePlace-v0", "UavSpline-v0"])
+def test_sac_policy_trains_and_evaluates(tmp_path: Path, env_id, capsys):
+    from agents.learned import load_policy
+
+    hp = yaml.safe_load((HYPERPARAMS_DIR / "sac.yml").read_text())
+    hp[env_id].update(learning_starts=32, batch_size=32, buffer_size=1000,
+                      env_kwargs={"bank_size": 2})
+    conf = tmp_path / "sac.yml"
+    conf.write_text(yaml.safe_dump(hp))
+    out = tmp_path / "run"
+    assert main(["train", "--algo", "sac", "--env", env_id, "--n-envs", "1",
+                 "--timesteps", "64", "--out", str(out), "--no-progress", "--eval-freq", "1000",
+                 "--eval-episodes", "1", "--hyperparams", str(conf)]) == 0
+    policy = load_policy(str(out))
+    assert policy.algo == "sac" and policy.env_id == env_id
+    capsys.readouterr()
+    args = ["evaluate", "--model", str(out), "--scenarios", "test", "--n", "2"]
+    def scenario_and_j():
+        assert main(args) == 0
+        lines = capsys.readouterr().out.splitlines()
+        assert lines[-1].startswith("2 scenarios")
+        return [tuple(line.split()[:2]) for line in lines[1:-1]]
+
+    first = scenario_and_j()
+    assert len(first) == 2 and first == scenario_and_j()  # deterministic
+    # The deterministic action is the squashed mean, inside the action space.
+    obs = np.zeros(int(np.prod(policy.model.observation_space.shape)), dtype=np.float32)
+    action = policy.deterministic_action(obs)
+    assert np.all(np.abs(action) <= 1.0)
