@@ -12,7 +12,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from training.errors import InputError
+from training.errors import InputError, check_output
 
 __all__ = ["main"]
 
@@ -34,8 +34,7 @@ def _smooth(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise InputError(f"--preset: {exc}") from None
     out = Path(args.out)
-    if out.is_dir() or any(p.exists() and not p.is_dir() for p in out.parents):
-        raise InputError(f"--out: cannot write a file at {out}")
+    check_output(out, "--out", folder=False)
     scenario = load_scenario(args.scenario)
     try:
         solver = make_solver(args.method)

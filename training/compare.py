@@ -37,7 +37,7 @@ import numpy as np
 
 from agents.registry import SolverUnavailable, available_methods, make_solver
 from training.cli import positive_int
-from training.errors import InputError
+from training.errors import InputError, check_output
 from training.report import format_markdown, read_rows, row_from_solution, row_key, write_rows
 from uav_spline_env.evaluation import warm_up
 from uav_spline_env.io import load_scenario
@@ -291,8 +291,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--methods: no method is available")
     seeds = int(args.seeds)
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out: {out} exists and is not a folder")
+    check_output(out, "--out", folder=True)
     # Plan once here: planner errors surface before anything is written, and workers never
     # replan.
     problems = {s.name: Problem.from_scenario(s) for s in scenarios}

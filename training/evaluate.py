@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from training.errors import InputError
+from training.errors import InputError, check_output
 
 __all__ = ["add_arguments", "evaluate_policy", "run"]
 
@@ -100,6 +100,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--model: no model.zip in {args.model}")
     if args.n <= 0 or args.samples <= 0:
         raise InputError("--n and --samples must be positive")
+    if args.csv is not None:
+        check_output(args.csv, "--csv", folder=False)
     rows = evaluate_policy(args.model, _scenarios(args.scenarios, args.n), args.samples)
     print(_format(rows))
     if args.csv is not None:

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from training.errors import InputError
+from training.errors import InputError, check_output
 
 __all__ = ["TrainConfig", "add_arguments", "latest_checkpoint", "load_hyperparams", "run", "train"]
 
@@ -186,6 +186,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     # Small MLPs: one thread is fastest and leaves the other cores to the env workers.
     torch.set_num_threads(1)
     out = Path(cfg.out)
+    check_output(out, "--out", folder=True)
     previous = latest_checkpoint(out) if resume else None
     if resume and previous is None and (out / "model.zip").exists():
         previous = (out / "model.zip", out / "vecnormalize.pkl", -1)

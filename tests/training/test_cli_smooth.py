@@ -68,8 +68,8 @@ def test_bad_box_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys):
         (["smooth", "{sc}", "--method", "ppo", "--n-control", "20", "--out", "x.json"],
          "ppo was trained for 14 control points, got 20"),
         (["smooth", "{sc}", "--preset", "fast", "--out", "x.json"], "--preset: unknown"),
-        (["smooth", "{sc}", "--out", "{sc}/x.json"], "--out: cannot write a file at"),
-        (["smooth", "{sc}", "--out", "."], "--out: cannot write a file at"),
+        (["smooth", "{sc}", "--out", "{sc}/x.json"], "is a file"),
+        (["smooth", "{sc}", "--out", "."], "--out: . exists and is not a file"),
     ],
 )
 def test_user_errors_exit_2(args, needle, scenario_file, tmp_path, capsys, monkeypatch):

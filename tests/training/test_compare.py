@@ -128,6 +128,12 @@ def test_unplannable_scenario_exits_2_naming_it_and_writes_nothing(tmp_path, cap
     assert not (tmp_path / "o").exists()
 
 
+def test_out_below_a_file_exits_2(scenario_dir, tmp_path, capsys):
+    (tmp_path / "afile").write_text("")
+    assert _compare(scenario_dir, tmp_path / "afile" / "run") == 2
+    assert "afile is a file" in capsys.readouterr().err
+
+
 def test_unavailable_methods_are_left_out_of_the_default_list(monkeypatch, caplog):
     monkeypatch.setitem(registry.METHODS, "ghost", "agents.no_such_module:Ghost")
     methods = compare.resolve_methods(None)
