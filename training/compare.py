@@ -25,9 +25,9 @@ import argparse
 import logging
 import os
 import re
+import signal
 import sys
 from collections.abc import Iterator
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from dataclasses import dataclass
 from multiprocessing import get_context
@@ -38,6 +38,7 @@ import numpy as np
 from agents.registry import SolverUnavailable, available_methods, make_solver
 from training.cli import positive_int
 from training.errors import InputError, check_output
+from training.interrupts import sigterm_as_interrupt
 from training.report import format_markdown, read_rows, row_from_solution, row_key, write_rows
 from uav_spline_env.evaluation import warm_up
 from uav_spline_env.io import load_scenario
@@ -176,6 +177,32 @@ def solution_file(out: Path, scenario: str, method: str, seed: int) -> Path:
     return out / "solutions" / f"{_file_stem(scenario)}__{_file_stem(method)}__seed{seed}.json"
 
 
+def task_key(task: Task) -> tuple[str, str, int]:
+    """``(scenario, method, seed)``, as :func:`training.report.row_key` of its row."""
+    return task.scenario.name, task.method, task.seed
+
+
+def _recover_row(task: Task, rows: dict[tuple[str, str, int], dict[str, object]]) -> bool:
+    """Add the row of a run whose solution file exists but whose row is missing.
+
+    A run finishes in its worker by writing the solution file (atomically); its row reaches
+    ``results.csv`` in the main process. A run that finished as the sweep was interrupted
+    therefore has its file but no row: the row is rebuilt from the file rather than re-run.
+    """
+    path = Path(task.solution_path)
+    if not path.is_file():
+        return False
+    try:
+        sol = read_solution(path)
+    except (OSError, ValueError, KeyError, TypeError):
+        return False  # unreadable: solved again
+    if (sol.scenario, sol.method, sol.seed) != (task.scenario.name, task.method, task.seed):
+        return False
+    row = row_from_solution(sol)
+    rows[row_key(row)] = row
+    return True
+
+
 def _run_tasks(
     pending: list[Task],
     rows: dict[tuple[str, str, int], dict[str, object]],
@@ -190,10 +217,9 @@ def _run_tasks(
     bar = tqdm(total=total, initial=total - len(pending), desc="compare", unit="run",
                file=sys.stderr, disable=None, dynamic_ncols=True)
 
-    def finish(task: Task, row: dict[str, object] | None, exc: BaseException | None) -> None:
-        if exc is not None:
-            msg = f"{task.scenario.name} / {task.method} / seed {task.seed}: " \
-                  f"{type(exc).__name__}: {exc}"
+    def finish(task: Task, row: dict[str, object] | None, error: str | None) -> None:
+        if error is not None:
+            msg = f"{task.scenario.name} / {task.method} / seed {task.seed}: {error}"
             logger.error("run failed: %s", msg)
             failures.append(msg)
         else:
@@ -202,28 +228,60 @@ def _run_tasks(
         bar.update()
 
     try:
-        if workers == 1 or len(pending) <= 1:
-            for task in pending:
-                try:
-                    row = solve_task(task)
-                except Exception as exc:  # noqa: BLE001 - one failed run must not stop the sweep
-                    finish(task, None, exc)
-                else:
-                    finish(task, row, None)
-        else:
-            with _single_threaded_blas(), ProcessPoolExecutor(
-                max_workers=min(workers, len(pending)), mp_context=get_context("spawn")
-            ) as pool:
-                futures = {pool.submit(solve_task, t): t for t in pending}
-                waiting = set(futures)
-                while waiting:
-                    done, waiting = wait(waiting, return_when=FIRST_COMPLETED)
-                    for fut in done:
-                        exc = fut.exception()
-                        finish(futures[fut], None if exc else fut.result(), exc)
+        with sigterm_as_interrupt():
+            if workers == 1 or len(pending) <= 1:
+                for task in pending:
+                    finish(*_solve_caught(task))
+            else:
+                _run_in_pool(pending, workers, finish)
+    except KeyboardInterrupt:
+        # Runs whose file was written just before the interrupt but whose result had not
+        # reached this process yet: their rows too, so results.csv matches solutions/.
+        if sum(_recover_row(t, rows) for t in pending if task_key(t) not in rows):
+            write_rows(csv_path, rows.values())
+        raise
     finally:
         bar.close()
     return failures
+
+
+def _solve_caught(task: Task) -> tuple[Task, dict[str, object] | None, str | None]:
+    """``(task, row, None)``, or ``(task, None, message)``: one failed run must not stop the
+    sweep."""
+    try:
+        return task, solve_task(task), None
+    except Exception as exc:  # noqa: BLE001
+        return task, None, f"{type(exc).__name__}: {exc}"
+
+
+def _worker_init() -> None:
+    # Ctrl-C reaches the whole process group: only the main process acts on it (it stops
+    # the pool), so workers print no tracebacks of their own.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run_in_pool(pending: list[Task], workers: int, finish) -> None:
+    """The tasks in worker processes, ``finish(task, row, error)`` called as each completes.
+
+    On Ctrl-C or SIGTERM the workers are stopped at once — the queued runs are not worked
+    through and thrown away — and the runs in flight leave nothing behind (a solution file is
+    renamed into place only when complete; stray temporary files are removed). Finished runs
+    were recorded as they came.
+    """
+    with _single_threaded_blas():
+        pool = get_context("spawn").Pool(min(workers, len(pending)), initializer=_worker_init)
+        try:
+            for result in pool.imap_unordered(_solve_caught, pending):
+                finish(*result)
+        except BaseException:
+            pool.terminate()
+            pool.join()
+            for folder in {Path(t.solution_path).parent for t in pending}:
+                for tmp in folder.glob(".*.tmp"):
+                    tmp.unlink(missing_ok=True)
+            raise
+        pool.close()
+        pool.join()
 
 
 @contextmanager
@@ -298,15 +356,20 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / "results.csv"
     rows = read_rows(csv_path)
-    tasks, pending = [], []
+    tasks, pending, recovered = [], [], 0
     for s in scenarios:
         for m in methods:
             for seed in range(seeds):
                 path = solution_file(out, s.name, m, seed)
                 task = Task(s, problems[s.name].waypoints, m, seed, str(path))
                 tasks.append(task)
-                if not ((s.name, m, seed) in rows and path.is_file()):
+                if task_key(task) not in rows and _recover_row(task, rows):
+                    recovered += 1
+                if not (task_key(task) in rows and path.is_file()):
                     pending.append(task)
+    if recovered:
+        write_rows(csv_path, rows.values())
+        logger.info("compare: %d finished runs recovered from their solution files", recovered)
     logger.info("compare: %d runs, %d already done, %d to do", len(tasks),
                 len(tasks) - len(pending), len(pending))
     failures = _run_tasks(pending, rows, csv_path, int(args.workers), len(tasks))

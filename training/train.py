@@ -20,13 +20,13 @@ import json
 import logging
 import platform
 import re
-import signal
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from training.errors import InputError, check_output
+from training.interrupts import sigterm_as_interrupt
 
 __all__ = ["TrainConfig", "add_arguments", "latest_checkpoint", "load_hyperparams", "run", "train"]
 
@@ -255,19 +255,16 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         ]
     )
 
-    def _on_sigterm(signum, frame):  # noqa: ARG001 - signal handler signature
-        raise KeyboardInterrupt
-
-    old = signal.signal(signal.SIGTERM, _on_sigterm)
     t0 = time.perf_counter()
     try:
-        model.learn(
-            total_timesteps=remaining,
-            callback=callbacks,
-            reset_num_timesteps=False,
-            tb_log_name=cfg.algo,
-            progress_bar=cfg.progress_bar,
-        )
+        with sigterm_as_interrupt():
+            model.learn(
+                total_timesteps=remaining,
+                callback=callbacks,
+                reset_num_timesteps=False,
+                tb_log_name=cfg.algo,
+                progress_bar=cfg.progress_bar,
+            )
     except KeyboardInterrupt:
         steps = model.num_timesteps
         ckpt = out / "checkpoints"
@@ -277,7 +274,6 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         logger.warning("interrupted at %d steps; checkpoint saved, continue with --resume", steps)
         raise
     finally:
-        signal.signal(signal.SIGTERM, old)
         wall = time.perf_counter() - t0
         logger.info(
             "learned %d steps in %.1f s (%.0f steps/s)",

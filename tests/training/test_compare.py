@@ -173,3 +173,49 @@ def test_compare_on_a_scenario_without_obstacles(tmp_path):
                for r in rows)
     sol = read_solution(out / "solutions" / "empty__chord__seed0.json")
     assert sol.evaluation.metrics.min_clearance_m == np.inf
+
+
+def test_finished_runs_missing_from_the_csv_are_recovered(scenario_dir, tmp_path, monkeypatch):
+    out = tmp_path / "run"
+    assert _compare(scenario_dir, out) == 0
+    full = (out / "results.csv").read_text()
+    lines = full.splitlines(keepends=True)
+    (out / "results.csv").write_text("".join(lines[:-1]))  # the last run's row lost
+
+    def boom(task):
+        raise AssertionError(f"recomputed {task.method}")
+
+    monkeypatch.setattr(compare, "solve_task", boom)
+    assert _compare(scenario_dir, out) == 0
+    assert (out / "results.csv").read_text() == full
+
+
+def test_interrupted_sweep_stops_at_once_and_resumes(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "training.cli", "compare", "--scenarios", "default",
+           "--methods", "ga,ppo+refine", "--workers", "2", "--no-figures",
+           "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    deadline = time.monotonic() + 120
+    while not list(out.glob("solutions/*.json")) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C in a terminal: the whole process group
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "uav-spline compare: interrupted"
+    assert "Traceback" not in err
+    done = {p.name for p in out.glob("solutions/*.json")}
+    assert 1 <= len(done) < 16 and not list(out.rglob(".*.tmp"))
+    rows = _csv(out / "results.csv")
+    assert {f"{r['scenario']}__{r['method']}__seed0.json" for r in rows} == done
+
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    assert f"16 solution files ({len(done)} reused)" in result.stdout
