@@ -196,7 +196,7 @@ def _recover_row(task: Task, rows: dict[tuple[str, str, int], dict[str, object]]
         sol = read_solution(path)
     except (OSError, ValueError, KeyError, TypeError):
         return False  # unreadable: solved again
-    if (sol.scenario, sol.method, sol.seed) != (task.scenario.name, task.method, task.seed):
+    if (sol.scenario, sol.method, sol.seed) != task_key(task):
         return False
     row = row_from_solution(sol)
     rows[row_key(row)] = row
