@@ -415,8 +415,9 @@ class ScenarioSource:
     bank_size : int
         Number of bank scenarios, 1 to the size of the split.
     scenarios : str or sequence of ScenarioLike, optional
-        Replaces the bank: a suite name (:data:`uav_spline_env.scenarios.SUITES`) or a list of
-        scenarios / scenario dicts / file paths (or a single one).
+        Replaces the bank: a suite name (:data:`uav_spline_env.scenarios.SUITES`), a folder of
+        scenario files (``*.json``, sorted by name) or a list of scenarios / scenario dicts /
+        file paths (or a single one).
     spline : SplineConfig
     cost : CostConfig
     n_bins : int
@@ -447,6 +448,12 @@ class ScenarioSource:
         elif isinstance(scenarios, str) and scenarios in SUITES:
             self.description = f"suite {scenarios!r}"
             self._items = list(suite(scenarios))
+        elif isinstance(scenarios, str | os.PathLike) and Path(scenarios).is_dir():
+            files = sorted(Path(scenarios).glob("*.json"))
+            if not files:
+                raise ValueError(f"scenarios: no *.json scenario files in {scenarios}")
+            self.description = f"{len(files)} scenario file(s) in {scenarios}"
+            self._items = [load_scenario(f) for f in files]  # validate files up front
         else:
             if isinstance(scenarios, Scenario | Mapping | str | os.PathLike):
                 scenarios = [scenarios]

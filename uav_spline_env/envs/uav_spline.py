@@ -376,7 +376,8 @@ class UavSplineEnv(SplineEnvBase):
     * ``reward_mode``: ``"cost"`` (default), ``"improvement"``, ``"linear"``.
     * ``split``: ``"train"`` (seeds 1000-8999, default) or ``"test"`` (9000-9999).
     * ``bank_size``: scenarios in the bank (default 32; each is planned on first use).
-    * ``scenarios``: replaces the bank: a suite name or a list of scenarios / dicts / paths.
+    * ``scenarios``: replaces the bank: a suite name, a folder of scenario files, or a list of
+      scenarios / dicts / paths.
     * ``n_control``: control points (default 14).
     * ``cost``: cost preset name or :class:`~uav_spline_env.config.CostConfig` (default
       ``"default"``).

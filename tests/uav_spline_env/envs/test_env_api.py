@@ -135,6 +135,21 @@ def test_reset_options_pin_scenario(make_env, tmp_path) -> None:
 
 
 @pytest.mark.parametrize("env_id", IDS)
+def test_scenarios_from_a_folder(env_id: str, tmp_path) -> None:
+    names = []
+    for seed in (3, 1, 2):
+        sc = paper_like(seed, n_obstacles=8)
+        save_scenario(sc, tmp_path / f"{sc.name}.json")
+        names.append(sc.name)
+    env = gym.make(env_id, scenarios=str(tmp_path))
+    seen = [env.reset(options={"index": i})[1]["scenario"] for i in range(3)]
+    assert seen == sorted(names)  # files in name order
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ValueError, match="no \\*.json"):
+        gym.make(env_id, scenarios=str(tmp_path / "empty"))
+
+
+@pytest.mark.parametrize("env_id", IDS)
 def test_reset_option_problem(make_env, env_id: str) -> None:
     from uav_spline_env.config import CostConfig, CostWeights
     from uav_spline_env.problem import Problem
