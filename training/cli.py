@@ -86,15 +86,24 @@ def _scenario(args: argparse.Namespace) -> int:
     return 0
 
 
-def positive_int(text: str) -> int:
-    """argparse type: a positive integer."""
+def _int_at_least(text: str, low: int, what: str) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be positive, got {value}")
+    if value < low:
+        raise argparse.ArgumentTypeError(f"must be {what}, got {value}")
     return value
+
+
+def positive_int(text: str) -> int:
+    """argparse type: a positive integer."""
+    return _int_at_least(text, 1, "positive")
+
+
+def seed_int(text: str) -> int:
+    """argparse type: a random seed (an integer >= 0, as numpy and Gymnasium require)."""
+    return _int_at_least(text, 0, ">= 0")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -108,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("smooth", help="smooth one scenario with one method")
     p.add_argument("scenario", type=Path, help="scenario JSON file")
     p.add_argument("--method", default="chord", help="solver name (default: chord)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--out", type=Path, required=True, help="solution JSON to write")
     p.add_argument(
         "--n-control", type=positive_int, default=14, help="control points (default 14)"

@@ -24,7 +24,10 @@ def _scenarios(spec: str, n: int):
     from uav_spline_env.scenarios import bank
 
     if spec in ("train", "test"):
-        return bank(spec, n)
+        try:
+            return bank(spec, n)
+        except ValueError as exc:
+            raise InputError(f"--n: {exc}") from None
     return resolve_scenarios(spec)
 
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from training.cli import positive_int, seed_int
 from training.errors import InputError, check_output
 from training.interrupts import sigterm_as_interrupt
 
@@ -338,13 +339,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--timesteps", type=int, default=2048, help="total steps to reach (default 2048)"
     )
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--n-envs", type=int, default=2, help="parallel environments (default 2)")
     p.add_argument("--out", type=Path, default=Path("runs/train"), help="output folder")
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
-    p.add_argument("--eval-freq", type=int, default=10_000, help="steps between evaluations")
-    p.add_argument("--checkpoint-freq", type=int, default=10_000, help="steps between checkpoints")
-    p.add_argument("--eval-episodes", type=int, default=32)
+    p.add_argument("--eval-freq", type=positive_int, default=10_000,
+                   help="steps between evaluations")
+    p.add_argument("--checkpoint-freq", type=positive_int, default=10_000,
+                   help="steps between checkpoints")
+    p.add_argument("--eval-episodes", type=positive_int, default=32)
     p.add_argument("--hyperparams", type=Path, default=None, help="rl-zoo3 YAML file")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.add_argument("--vec-env", choices=("subproc", "dummy"), default="subproc",

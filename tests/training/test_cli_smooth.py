@@ -87,3 +87,11 @@ def test_scenario_suite_files_round_trip(tmp_path, capsys):
     assert [f.stem for f in files] == [f"paper-like-0{i}" for i in range(1, 6)]
     assert load_scenario(files[0]) == paper_like(1)
     assert main(["scenario", "--suite", "nope", "--out", str(tmp_path)]) == 2
+
+
+def test_negative_seed_is_an_argparse_error(scenario_file, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["smooth", str(scenario_file), "--seed", "-1", "--out", str(tmp_path / "x.json")])
+    assert exit_info.value.code == 2
+    assert "--seed: must be >= 0" in capsys.readouterr().err
+    assert not (tmp_path / "x.json").exists()

@@ -77,6 +77,9 @@ def test_train_rejects_bad_input(tmp_path, capsys):
     assert main(["train", "--env", "Nope-v0", "--out", str(tmp_path)]) == 2
     assert "Nope-v0" in capsys.readouterr().err
     assert main(["train", "--algo", "dqn", "--out", str(tmp_path)]) == 2
+    with pytest.raises(SystemExit) as exit_info:  # argparse: usage and the error, status 2
+        main(["train", "--seed", "-1", "--out", str(tmp_path / "neg")])
+    assert exit_info.value.code == 2 and "--seed: must be >= 0" in capsys.readouterr().err
     assert main(["train", "--resume", "--out", str(tmp_path / "empty")]) == 2
     assert "no checkpoint" in capsys.readouterr().err
     assert not (tmp_path / "empty").exists()  # nothing created for a mistyped --out
