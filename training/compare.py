@@ -25,7 +25,6 @@ import argparse
 import logging
 import os
 import re
-import signal
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -38,7 +37,7 @@ import numpy as np
 from agents.registry import SolverUnavailable, available_methods, make_solver
 from training.cli import positive_int
 from training.errors import InputError, check_output
-from training.interrupts import sigterm_as_interrupt
+from training.interrupts import sigint_ignored, sigterm_as_interrupt
 from training.report import format_markdown, read_rows, row_from_solution, row_key, write_rows
 from uav_spline_env.evaluation import warm_up
 from uav_spline_env.io import load_scenario
@@ -235,10 +234,13 @@ def _run_tasks(
             else:
                 _run_in_pool(pending, workers, finish)
     except KeyboardInterrupt:
-        # Runs whose file was written just before the interrupt but whose result had not
-        # reached this process yet: their rows too, so results.csv matches solutions/.
-        if sum(_recover_row(t, rows) for t in pending if task_key(t) not in rows):
-            write_rows(csv_path, rows.values())
+        # Also the runs whose file was written just before the interrupt but whose result had
+        # not reached this process yet, and a row whose CSV write the interrupt cut short:
+        # results.csv then matches solutions/.
+        for t in pending:
+            if task_key(t) not in rows:
+                _recover_row(t, rows)
+        write_rows(csv_path, rows.values())
         raise
     finally:
         bar.close()
@@ -254,12 +256,6 @@ def _solve_caught(task: Task) -> tuple[Task, dict[str, object] | None, str | Non
         return task, None, f"{type(exc).__name__}: {exc}"
 
 
-def _worker_init() -> None:
-    # Ctrl-C reaches the whole process group: only the main process acts on it (it stops
-    # the pool), so workers print no tracebacks of their own.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def _run_in_pool(pending: list[Task], workers: int, finish) -> None:
     """The tasks in worker processes, ``finish(task, row, error)`` called as each completes.
 
@@ -268,8 +264,12 @@ def _run_in_pool(pending: list[Task], workers: int, finish) -> None:
     renamed into place only when complete; stray temporary files are removed). Finished runs
     were recorded as they came.
     """
+    with _single_threaded_blas(), sigint_ignored():
+        # Ctrl-C reaches the whole process group: only this process acts on it (it stops the
+        # pool). Workers started while SIGINT is ignored keep ignoring it, from the first
+        # instruction of their start-up on, so they print no tracebacks of their own.
+        pool = get_context("spawn").Pool(min(workers, len(pending)))
     with _single_threaded_blas():
-        pool = get_context("spawn").Pool(min(workers, len(pending)), initializer=_worker_init)
         try:
             for result in pool.imap_unordered(_solve_caught, pending):
                 finish(*result)

@@ -1,4 +1,4 @@
-"""SIGTERM handled like Ctrl-C, so long runs stop the same way on either."""
+"""Signals for long runs: SIGTERM handled like Ctrl-C; SIGINT kept from worker processes."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-__all__ = ["sigterm_as_interrupt"]
+__all__ = ["sigint_ignored", "sigterm_as_interrupt"]
 
 
 def _raise_interrupt(signum, frame):  # noqa: ARG001 - signal handler signature
@@ -30,3 +30,21 @@ def sigterm_as_interrupt() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGTERM, old)
+
+
+@contextmanager
+def sigint_ignored() -> Iterator[None]:
+    """Within the block, SIGINT is ignored (main thread only); the handler is restored after.
+
+    Processes started inside inherit the ignored disposition through ``exec`` (and Python
+    then installs no handler of its own), so a Ctrl-C at the terminal — which reaches the whole
+    process group — is handled by the parent alone, even while a worker is still starting.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)

@@ -199,7 +199,7 @@ def test_interrupted_sweep_stops_at_once_and_resumes(tmp_path):
 
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "training.cli", "compare", "--scenarios", "default",
-           "--methods", "ga,ppo+refine", "--workers", "2", "--no-figures",
+           "--methods", "chord,ga", "--workers", "2", "--no-figures",
            "--out", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
