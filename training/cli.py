@@ -80,6 +80,7 @@ def format_summary(solution) -> str:
 def _scenario(args: argparse.Namespace) -> int:
     from uav_spline_env.scenarios import write_suite
 
+    check_output(Path(args.out), "--out", folder=True)
     paths = write_suite(args.suite, args.out)
     for p in paths:
         print(p)

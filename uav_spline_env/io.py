@@ -257,6 +257,13 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
                 "waypoints", f"must be a list of >= 2 points [x, y, z], got {_show(raw)}"
             )
         waypoints = tuple(chk.vector(p, f"waypoints[{i}]", 3) for i, p in enumerate(raw))
+        for i, p in enumerate(waypoints):
+            # A raw track may pass obstacles (the smoother then reports it), not leave the
+            # airspace: a point outside it is a typo, and the fit would chase it.
+            if any(not lo <= v <= hi for v, (lo, hi) in zip(p, bounds, strict=True)):
+                raise chk.error(
+                    f"waypoints[{i}]", f"inside the airspace bounds required, got {_show(raw[i])}"
+                )
 
     scenario = Scenario(
         name=name,

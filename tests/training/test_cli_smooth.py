@@ -95,3 +95,10 @@ def test_negative_seed_is_an_argparse_error(scenario_file, tmp_path, capsys):
     assert exit_info.value.code == 2
     assert "--seed: must be >= 0" in capsys.readouterr().err
     assert not (tmp_path / "x.json").exists()
+
+
+def test_scenario_out_must_be_a_folder(tmp_path, capsys):
+    target = tmp_path / "afile"
+    target.write_text("")
+    assert main(["scenario", "--suite", "paper5", "--out", str(target)]) == 2
+    assert "exists and is not a folder" in capsys.readouterr().err

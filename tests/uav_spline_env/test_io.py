@@ -332,6 +332,12 @@ def test_goal_equal_to_start_refused(tmp_path: Path) -> None:
     refused(tmp_path, edited(goal=[0, 0, 20]), ": goal: must differ from start, got [0, 0, 20]")
 
 
+def test_waypoint_outside_the_airspace_refused(tmp_path: Path) -> None:
+    track = [[0, 0, 20], [1000, 2500, 100], [2000, 1800, 200]]
+    refused(tmp_path, edited(waypoints=track),
+            ": waypoints[1]: inside the airspace bounds required, got [1000, 2500, 100]")
+
+
 def test_negative_buffer(tmp_path: Path) -> None:
     refused(tmp_path, edited(buffer=-1), ": buffer: must be a number >= 0, got -1")
 
