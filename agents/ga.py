@@ -34,7 +34,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from agents.refine import RefineConfig, RefineResult, better, escalation, refine
+from agents.refine import (
+    ESCALATION_GROWTH,
+    ESCALATION_STEPS,
+    RefineConfig,
+    RefineResult,
+    better,
+    escalation,
+    refine,
+)
 from agents.solver import make_solution
 from uav_spline_env.bspline import Spline, fit_control_points
 from uav_spline_env.cost import CostResult
@@ -463,7 +471,8 @@ class GARefineSolver:
     growth : float
         Control-point growth factor per escalation step (default 1.5).
     max_growth : int
-        Escalation steps at most (default 2, i.e. 14 -> 21 -> 32 control points); 0 disables.
+        Escalation steps at most (default :data:`~agents.refine.ESCALATION_STEPS`, 3:
+        14 -> 21 -> 32 -> 48 control points); 0 disables.
     """
 
     name: str = "ga+refine"
@@ -473,8 +482,8 @@ class GARefineSolver:
     include_chord: bool = True
     polish: GAConfig = POLISH_GA
     polish_rounds: int = 2
-    growth: float = 1.5
-    max_growth: int = 2
+    growth: float = ESCALATION_GROWTH
+    max_growth: int = ESCALATION_STEPS
 
     def _solve_at(
         self, problem: Problem, rng: np.random.Generator

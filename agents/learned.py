@@ -38,7 +38,14 @@ from typing import Any
 import numpy as np
 
 from agents.ga import GAConfig, initial_population, run_ga
-from agents.refine import RefineConfig, better, escalation, refine
+from agents.refine import (
+    ESCALATION_GROWTH,
+    ESCALATION_STEPS,
+    RefineConfig,
+    better,
+    escalation,
+    refine,
+)
 from agents.registry import SolverUnavailable
 from agents.solver import make_solution
 from uav_spline_env.envs.scenario_source import prepare_problem
@@ -332,8 +339,8 @@ class PPORefineSolver:
     model_dir: str | None = None
     config: RefineConfig = field(default_factory=RefineConfig)
     include_chord: bool = True
-    growth: float = 1.5
-    max_growth: int = 2
+    growth: float = ESCALATION_GROWTH
+    max_growth: int = ESCALATION_STEPS
     samples: int = DEFAULT_SAMPLES
     temperature: float = DEFAULT_TEMPERATURE
     placer: PPOSolver = field(init=False, repr=False, compare=False)

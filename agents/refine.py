@@ -286,6 +286,14 @@ def refine(problem: Problem, spline: Spline, config: RefineConfig | None = None)
     )
 
 
+#: Control-point growth per escalation step, and the steps at most, of the solvers that
+#: escalate (``ga+refine``, ``ppo+refine``): 14 -> 21 -> 32 -> 48 control points. Four
+#: 26 m wall gaps in a slalom need 48 for chord or uniform knots; the levels are tried only
+#: while no safe curve is found, so easier scenarios never pay for them.
+ESCALATION_GROWTH = 1.5
+ESCALATION_STEPS = 3
+
+
 def escalation(problem: Problem, growth: float, max_growth: int) -> Iterator[Problem]:
     """The problem, then copies with more control points, for solvers that escalate.
 
@@ -325,12 +333,13 @@ class ChordRefineSolver:
     growth : float
         Control-point growth factor per escalation step (default 1.5).
     max_growth : int
-        Escalation steps at most (default 0: none; 2 would be 14 -> 21 -> 32 control points).
+        Escalation steps at most (default 0: none; :data:`ESCALATION_STEPS` would be
+        14 -> 21 -> 32 -> 48 control points).
     """
 
     name: str = "chord+refine"
     config: RefineConfig = field(default_factory=RefineConfig)
-    growth: float = 1.5
+    growth: float = ESCALATION_GROWTH
     max_growth: int = 0
 
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:

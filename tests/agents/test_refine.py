@@ -1,13 +1,24 @@
 """Control-point refinement: never worse, ends pinned, honest about collisions."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from agents.refine import ChordRefineSolver, RefineConfig, escalation, refine, violating_samples
+from agents.refine import (
+    ESCALATION_GROWTH,
+    ESCALATION_STEPS,
+    ChordRefineSolver,
+    RefineConfig,
+    escalation,
+    refine,
+    violating_samples,
+)
 from uav_spline_env.cost import gradient_bases
 from uav_spline_env.evaluation import evaluate
 from uav_spline_env.problem import Problem
 from uav_spline_env.scenarios import paper_like, wall_gap
+from uav_spline_env.world import Box
 
 
 @pytest.fixture(scope="module")
@@ -93,3 +104,22 @@ def test_chord_refine_solver(problem):
     assert sol.method == "chord+refine" and sol.evaluation.collision_free
     assert sol.evaluations > 1 and sol.compute_time_s > 0
     assert sol.history[-1] == pytest.approx(sol.evaluation.total, rel=1e-12)
+
+
+def test_default_escalation_finds_a_safe_curve_through_a_tight_slalom():
+    # Four 40 m walls, each with a 26 m gap at alternate ends: 14, 21 and 32 control points
+    # cannot thread them with chord-length knots; 48 (the third default step) can.
+    walls = []
+    for x, (lo, hi) in zip((400.0, 800.0, 1200.0, 1600.0),
+                           ((1700.0, 1726.0), (200.0, 226.0)) * 2, strict=True):
+        walls += [Box(min=(x, 0.0, 0.0), max=(x + 40.0, lo, 500.0)),
+                  Box(min=(x, hi, 0.0), max=(x + 40.0, 2000.0, 500.0))]
+    problem = Problem.from_scenario(dataclasses.replace(wall_gap(), name="slalom",
+                                                        obstacles=tuple(walls)))
+    levels = [p.n_control for p in escalation(problem, ESCALATION_GROWTH, ESCALATION_STEPS)]
+    assert levels == [14, 21, 32, 48]
+    sol = ChordRefineSolver(max_growth=ESCALATION_STEPS).solve(problem, seed=0)
+    assert sol.evaluation.collision_free and sol.evaluation.metrics.inside_bounds
+    assert len(sol.spline.control_points) == 48
+    assert ChordRefineSolver(max_growth=2).solve(problem, seed=0).evaluation.collision_free \
+        is False
