@@ -469,10 +469,11 @@ class GARefineSolver:
         Re-knot-and-refine rounds; a round that does not improve ends the polish (default 2;
         0 disables it).
     growth : float
-        Control-point growth factor per escalation step (default 1.5).
+        Control-point growth factor per escalation step (default
+        :data:`~agents.refine.ESCALATION_GROWTH`, 1.5).
     max_growth : int
-        Escalation steps at most (default :data:`~agents.refine.ESCALATION_STEPS`, 3:
-        14 -> 21 -> 32 -> 48 control points); 0 disables.
+        Escalation steps at most (default :data:`~agents.refine.ESCALATION_STEPS`: up to
+        14 -> 21 -> ... -> 162 control points, capped at the raw waypoints' count); 0 disables.
     """
 
     name: str = "ga+refine"

@@ -287,11 +287,12 @@ def refine(problem: Problem, spline: Spline, config: RefineConfig | None = None)
 
 
 #: Control-point growth per escalation step, and the steps at most, of the solvers that
-#: escalate (``ga+refine``, ``ppo+refine``): 14 -> 21 -> 32 -> 48 control points. Four
-#: 26 m wall gaps in a slalom need 48 for chord or uniform knots; the levels are tried only
-#: while no safe curve is found, so easier scenarios never pay for them.
+#: escalate (``ga+refine``, ``ppo+refine``): 14 -> 21 -> 32 -> 48 -> 72 -> 108 -> 162
+#: control points, capped at the raw waypoints' count. A slalom of four walls with 26 m gaps
+#: needs 48 with chord-length knots, one of six walls with 28 m gaps 108. The levels are
+#: tried only while no safe curve is found, so easier scenarios never pay for them.
 ESCALATION_GROWTH = 1.5
-ESCALATION_STEPS = 3
+ESCALATION_STEPS = 6
 
 
 def escalation(problem: Problem, growth: float, max_growth: int) -> Iterator[Problem]:
@@ -331,10 +332,10 @@ class ChordRefineSolver:
     config : RefineConfig
         Refinement settings.
     growth : float
-        Control-point growth factor per escalation step (default 1.5).
+        Control-point growth factor per escalation step (default :data:`ESCALATION_GROWTH`).
     max_growth : int
-        Escalation steps at most (default 0: none; :data:`ESCALATION_STEPS` would be
-        14 -> 21 -> 32 -> 48 control points).
+        Escalation steps at most (default 0: none; :data:`ESCALATION_STEPS` is what the
+        escalating solvers use).
     """
 
     name: str = "chord+refine"

@@ -108,7 +108,7 @@ def test_chord_refine_solver(problem):
 
 def test_default_escalation_finds_a_safe_curve_through_a_tight_slalom():
     # Four 40 m walls, each with a 26 m gap at alternate ends: 14, 21 and 32 control points
-    # cannot thread them with chord-length knots; 48 (the third default step) can.
+    # cannot thread them with chord-length knots; 48 (the third step) can.
     walls = []
     for x, (lo, hi) in zip((400.0, 800.0, 1200.0, 1600.0),
                            ((1700.0, 1726.0), (200.0, 226.0)) * 2, strict=True):
@@ -117,7 +117,7 @@ def test_default_escalation_finds_a_safe_curve_through_a_tight_slalom():
     problem = Problem.from_scenario(dataclasses.replace(wall_gap(), name="slalom",
                                                         obstacles=tuple(walls)))
     levels = [p.n_control for p in escalation(problem, ESCALATION_GROWTH, ESCALATION_STEPS)]
-    assert levels == [14, 21, 32, 48]
+    assert levels[:4] == [14, 21, 32, 48] and levels[-1] <= len(problem.waypoints)
     sol = ChordRefineSolver(max_growth=ESCALATION_STEPS).solve(problem, seed=0)
     assert sol.evaluation.collision_free and sol.evaluation.metrics.inside_bounds
     assert len(sol.spline.control_points) == 48
