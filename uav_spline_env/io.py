@@ -401,6 +401,7 @@ def save_scenario(s: Scenario, path: str | os.PathLike) -> None:
     data = scenario_to_dict(s)
     scenario_from_dict(data, source=str(path))
     text = _dumps(data)
+    path.parent.mkdir(parents=True, exist_ok=True)  # as write_solution does
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:

@@ -124,8 +124,8 @@ def test_round_trip_every_suite_scenario(tmp_path: Path, scenario: Scenario) -> 
 
 def test_round_trip_with_waypoints(tmp_path: Path) -> None:
     s = scenario_from_dict(VALID)
-    save_scenario(s, tmp_path / "w.json")
-    assert load_scenario(tmp_path / "w.json") == s
+    save_scenario(s, tmp_path / "new" / "folder" / "w.json")  # parents are created
+    assert load_scenario(tmp_path / "new" / "folder" / "w.json") == s
 
 
 def test_save_is_atomic_and_leaves_no_temp_files(tmp_path: Path) -> None:
