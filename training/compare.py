@@ -181,25 +181,27 @@ def task_key(task: Task) -> tuple[str, str, int]:
     return task.scenario.name, task.method, task.seed
 
 
-def _recover_row(task: Task, rows: dict[tuple[str, str, int], dict[str, object]]) -> bool:
-    """Add the row of a run whose solution file exists but whose row is missing.
+def _recover_rows(tasks: list[Task], rows: dict[tuple[str, str, int], dict[str, object]]) -> int:
+    """Add the rows of runs whose solution file exists but whose row is missing; how many.
 
     A run finishes in its worker by writing the solution file (atomically); its row reaches
     ``results.csv`` in the main process. A run that finished as the sweep was interrupted
     therefore has its file but no row: the row is rebuilt from the file rather than re-run.
+    An unreadable or foreign file is left for the run to redo.
     """
-    path = Path(task.solution_path)
-    if not path.is_file():
-        return False
-    try:
-        sol = read_solution(path)
-    except (OSError, ValueError, KeyError, TypeError):
-        return False  # unreadable: solved again
-    if (sol.scenario, sol.method, sol.seed) != task_key(task):
-        return False
-    row = row_from_solution(sol)
-    rows[row_key(row)] = row
-    return True
+    recovered = 0
+    for task in tasks:
+        path = Path(task.solution_path)
+        if task_key(task) in rows or not path.is_file():
+            continue
+        try:
+            sol = read_solution(path)
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+        if (sol.scenario, sol.method, sol.seed) == task_key(task):
+            rows[task_key(task)] = row_from_solution(sol)
+            recovered += 1
+    return recovered
 
 
 def _run_tasks(
@@ -237,9 +239,7 @@ def _run_tasks(
         # Also the runs whose file was written just before the interrupt but whose result had
         # not reached this process yet, and a row whose CSV write the interrupt cut short:
         # results.csv then matches solutions/.
-        for t in pending:
-            if task_key(t) not in rows:
-                _recover_row(t, rows)
+        _recover_rows(pending, rows)
         write_rows(csv_path, rows.values())
         raise
     finally:
@@ -264,12 +264,12 @@ def _run_in_pool(pending: list[Task], workers: int, finish) -> None:
     renamed into place only when complete; stray temporary files are removed). Finished runs
     were recorded as they came.
     """
-    with _single_threaded_blas(), sigint_ignored():
-        # Ctrl-C reaches the whole process group: only this process acts on it (it stops the
-        # pool). Workers started while SIGINT is ignored keep ignoring it, from the first
-        # instruction of their start-up on, so they print no tracebacks of their own.
-        pool = get_context("spawn").Pool(min(workers, len(pending)))
     with _single_threaded_blas():
+        with sigint_ignored():
+            # Ctrl-C reaches the whole process group: only this process acts on it (it stops
+            # the pool). Workers started while SIGINT is ignored keep ignoring it, from the
+            # first instruction of their start-up on, so they print no tracebacks of their own.
+            pool = get_context("spawn").Pool(min(workers, len(pending)))
         try:
             for result in pool.imap_unordered(_solve_caught, pending):
                 finish(*result)
@@ -356,25 +356,18 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / "results.csv"
     rows = read_rows(csv_path)
-    tasks, pending, recovered = [], [], 0
-    for s in scenarios:
-        for m in methods:
-            for seed in range(seeds):
-                path = solution_file(out, s.name, m, seed)
-                task = Task(s, problems[s.name].waypoints, m, seed, str(path))
-                tasks.append(task)
-                if task_key(task) not in rows and _recover_row(task, rows):
-                    recovered += 1
-                if not (task_key(task) in rows and path.is_file()):
-                    pending.append(task)
+    tasks = [Task(s, problems[s.name].waypoints, m, seed, str(solution_file(out, s.name, m, seed)))
+             for s in scenarios for m in methods for seed in range(seeds)]
+    recovered = _recover_rows(tasks, rows)
     if recovered:
         write_rows(csv_path, rows.values())
         logger.info("compare: %d finished runs recovered from their solution files", recovered)
+    pending = [t for t in tasks if not (task_key(t) in rows and Path(t.solution_path).is_file())]
     logger.info("compare: %d runs, %d already done, %d to do", len(tasks),
                 len(tasks) - len(pending), len(pending))
     failures = _run_tasks(pending, rows, csv_path, int(args.workers), len(tasks))
 
-    wanted = {(t.scenario.name, t.method, t.seed) for t in tasks}
+    wanted = {task_key(t) for t in tasks}
     selected = [r for k, r in rows.items() if k in wanted]
     text = format_markdown(selected, methods, [s.name for s in scenarios], seeds)
     _write_text_atomic(out / "results.md", text)

@@ -182,10 +182,15 @@ def _clearance_text(clearance: float, buffer: float) -> str:
     return repr(clearance)
 
 
+def _inside(point: Sequence[float], bounds: Sequence[Sequence[float]]) -> bool:
+    """Whether ``point`` lies in the airspace ``bounds`` (faces included)."""
+    return all(lo <= v <= hi for v, (lo, hi) in zip(point, bounds, strict=True))
+
+
 def _check_endpoint(chk: _Checker, field: str, raw: Any, scenario: Scenario) -> None:
     """Refuse a start/goal outside the bounds or closer than ``buffer`` to an obstacle."""
     point = scenario.start if field == "start" else scenario.goal
-    if any(not lo <= p <= hi for p, (lo, hi) in zip(point, scenario.bounds, strict=True)):
+    if not _inside(point, scenario.bounds):
         raise chk.error(field, f"inside the airspace bounds required, got {_show(raw)}")
     if not scenario.obstacles:
         return
@@ -260,7 +265,7 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
         for i, p in enumerate(waypoints):
             # A raw track may pass obstacles (the smoother then reports it), not leave the
             # airspace: a point outside it is a typo, and the fit would chase it.
-            if any(not lo <= v <= hi for v, (lo, hi) in zip(p, bounds, strict=True)):
+            if not _inside(p, bounds):
                 raise chk.error(
                     f"waypoints[{i}]", f"inside the airspace bounds required, got {_show(raw[i])}"
                 )

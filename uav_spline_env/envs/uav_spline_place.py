@@ -44,6 +44,13 @@ __all__ = [
 DEFAULT_ALPHA = 1.0
 
 
+def _base_knots(problem: Problem, alpha: float, base_knots: np.ndarray | None) -> np.ndarray:
+    """The action map's base knots (default the chord-length ones), after checking alpha."""
+    if not alpha > 0:
+        raise ValueError(f"alpha must be > 0, got {alpha!r}")
+    return problem.chord_knots() if base_knots is None else np.asarray(base_knots, dtype=float)
+
+
 def knots_from_action(
     problem: Problem,
     action: np.ndarray,
@@ -77,9 +84,7 @@ def knots_from_action(
     ValueError
         A wrong size, or a NaN / inf entry (the message names its flat index).
     """
-    if not alpha > 0:
-        raise ValueError(f"alpha must be > 0, got {alpha!r}")
-    base = problem.chord_knots() if base_knots is None else np.asarray(base_knots, dtype=float)
+    base = _base_knots(problem, alpha, base_knots)
     q = problem.n_interior
     a = np.asarray(action, dtype=np.float64)
     if a.shape[-1:] != (q + 1,) or a.ndim > 2:
@@ -122,9 +127,7 @@ def action_from_knots(
     ndarray, shape (q + 1,) or (P, q + 1)
         float64, not clipped.
     """
-    if not alpha > 0:
-        raise ValueError(f"alpha must be > 0, got {alpha!r}")
-    base = problem.chord_knots() if base_knots is None else np.asarray(base_knots, dtype=float)
+    base = _base_knots(problem, alpha, base_knots)
     t = np.asarray(interior, dtype=np.float64)
     if t.shape[-1:] != base.shape or t.ndim > 2:
         raise ValueError(f"knots must have shape {base.shape} or (P, {base.size}), got {t.shape}")
