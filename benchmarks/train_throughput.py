@@ -17,6 +17,7 @@ import time
 
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
 import uav_spline_env  # noqa: F401 - registers the ids
@@ -31,13 +32,15 @@ def _rate(env_id: str, n_envs: int, steps: int, hp: dict, subproc: bool) -> floa
     venv = VecNormalize(venv, **(norm if isinstance(norm, dict) else {}))
     ctor = {k: v for k, v in hp.items() if k not in _ZOO_KEYS}
     model = PPO(hp.get("policy", "MlpPolicy"), venv, seed=0, device="cpu", verbose=0, **ctor)
+    model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-* folder in /tmp
     # Warm-up: workers up, the whole bank prepared (planned, fitted, featurised).
     model.learn(total_timesteps=max(ctor["n_steps"] * n_envs, 8 * hp["env_kwargs"]["bank_size"]))
-    t0 = time.perf_counter()
+    done, t0 = model.num_timesteps, time.perf_counter()
     model.learn(total_timesteps=steps, reset_num_timesteps=False)
     wall = time.perf_counter() - t0
     venv.close()
-    return steps / wall
+    # learn collects whole rollouts (n_steps x n_envs), which can exceed ``steps``.
+    return (model.num_timesteps - done) / wall
 
 
 def main() -> None:
