@@ -22,6 +22,9 @@ from numba import njit
 
 __all__ = ["Box", "Cylinder", "ObstacleField", "Scenario"]
 
+#: Most cells a side of a :class:`ClearanceBand` grid (bounds the memory of far-flung obstacles).
+MAX_BAND_CELLS = 256
+
 
 @dataclass(frozen=True)
 class Cylinder:
@@ -293,13 +296,15 @@ class ClearanceBand:
     ----------
     field : ObstacleField
     bounds : ndarray, shape (3, 2)
-        Airspace, m; the grid covers it plus ``reach`` on every side (points beyond use the
-        nearest edge cell).
+        Airspace, m. The grid covers it and every obstacle's footprint, plus ``reach`` on
+        every side, so a point beyond the grid (which uses the nearest edge cell) is farther
+        than ``reach`` from every obstacle.
     reach : float
         Band width, m (buffer plus margin); ``inf`` gives one cell listing every obstacle, so
         the distance is exact everywhere (:meth:`Scenario.signed_distance`).
     cell : float
-        Cell size, m (unused with an unlimited reach).
+        Cell size, m (unused with an unlimited reach); grown where the covered area would
+        need more than :data:`MAX_BAND_CELLS` cells a side.
     """
 
     def __init__(
@@ -307,13 +312,6 @@ class ClearanceBand:
     ) -> None:
         self.reach = float(reach)
         unlimited = self.reach == np.inf  # one cell listing every obstacle: exact everywhere
-        self.cell = np.inf if unlimited else float(cell)
-        b = np.asarray(bounds, dtype=float)
-        self.origin = b[:2, 0] if unlimited else b[:2, 0] - reach
-        extent = b[:2, 1] + reach - self.origin
-        self.shape = (1, 1) if unlimited else tuple(
-            int(v) for v in np.maximum(np.ceil(extent / cell), 1)
-        )
         # Every obstacle as a vertical extrusion of a rounded rectangle: centre (cx, cy),
         # half-sides (hx, hy), corner radius r, mid-height cz and half-height hz. A cylinder
         # is (hx, hy) = 0 with r its radius, a box has r = 0; one exact formula covers both.
@@ -327,6 +325,20 @@ class ClearanceBand:
             np.r_[field.cyl_hz, field.box_h[:, 2]],
         ]
         self.params = np.stack(cols) if len(field) else np.zeros((7, 0))
+        b = np.asarray(bounds, dtype=float)
+        cx, cy, hx, hy, r = self.params[:5]
+        # Obstacles may lie partly or wholly outside the airspace, and a curve may leave it.
+        lo_xy = np.minimum(b[:2, 0], np.r_[(cx - hx - r).min(initial=np.inf),
+                                           (cy - hy - r).min(initial=np.inf)])
+        hi_xy = np.maximum(b[:2, 1], np.r_[(cx + hx + r).max(initial=-np.inf),
+                                           (cy + hy + r).max(initial=-np.inf)])
+        self.origin = lo_xy if unlimited else lo_xy - reach
+        extent = hi_xy + (0.0 if unlimited else reach) - self.origin
+        self.cell = np.inf if unlimited else max(float(cell), extent.max() / MAX_BAND_CELLS)
+        self.shape = (1, 1) if unlimited else tuple(
+            int(v) for v in np.maximum(np.ceil(extent / self.cell), 1)
+        )
+        cell = self.cell
         if unlimited:
             near = np.ones((1, len(field)), dtype=bool)
         else:
@@ -334,7 +346,6 @@ class ClearanceBand:
             lo = self.origin + cell * np.stack(
                 np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij"), -1
             ).reshape(-1, 2)
-            cx, cy, hx, hy, r = self.params[:5]
             # Horizontal distance from each cell rectangle to each footprint's rectangle core,
             # minus the corner radius: <= reach means the obstacle can be within reach.
             o_lo, o_hi = np.c_[cx - hx, cy - hy], np.c_[cx + hx, cy + hy]

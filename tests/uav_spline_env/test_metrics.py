@@ -60,3 +60,22 @@ def test_sampling_density_is_converged(paper_problem):
         metrics.METRIC_SAMPLES = old
     assert base.max_curvature_per_m == pytest.approx(fine.max_curvature_per_m, rel=0.01)
     assert base.length_m == pytest.approx(fine.length_m, rel=1e-6)
+
+
+def test_collision_with_an_obstacle_outside_the_airspace_is_reported():
+    # A curve that leaves the airspace and runs through a tower standing outside it.
+    from uav_spline_env.bspline import Spline, clamp
+    from uav_spline_env.config import UavLimits
+    from uav_spline_env.world import Cylinder, Scenario
+
+    scenario = Scenario(
+        "outside", ((0, 500), (0, 500), (0, 500)), (10, 10, 50), (400, 400, 50), 5.0,
+        (Cylinder((-60.0, 250.0), 10.0, (0.0, 100.0)),),
+    )
+    cp = np.array([[10, 10, 50], [-60, 150, 50], [-60, 262, 50], [-60, 262, 50],
+                   [-60, 350, 50], [100, 140, 50], [210, 140, 50], [400, 400, 50]], float)
+    spline = Spline(clamp(np.linspace(0, 1, 6)[1:-1]), cp, 3)
+    m = compute_metrics(scenario, spline, UavLimits())
+    exact = scenario.signed_distance(spline(np.linspace(0, 1, 20001))).min()
+    assert not m.collision_free and not m.inside_bounds
+    assert m.min_clearance_m == pytest.approx(exact, abs=1e-2)

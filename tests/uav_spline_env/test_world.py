@@ -136,6 +136,33 @@ def test_band_is_exact_inside_reach(seed):
     assert np.all(few[~near[:40]] >= 15.0 - 1e-9)
 
 
+def test_band_covers_obstacles_outside_the_airspace():
+    # Obstacles wholly or partly beyond the bounds, and points far outside them: the band's
+    # grid covers every footprint, so it stays exact below its reach (it used to return inf).
+    f = ObstacleField(
+        [
+            Cylinder((-60.0, 250.0), 10.0, (0.0, 100.0)),
+            Box((520.0, 100.0, 0.0), (560.0, 140.0, 80.0)),
+            Cylinder((1e6, 0.0), 5.0, (0.0, 10.0)),  # far away: the cell grows, not the grid
+        ]
+    )
+    band = ClearanceBand(f, np.array([[0, 500], [0, 500], [0, 500]]), reach=15.0)
+    assert max(band.shape) <= 256
+    rng = np.random.default_rng(0)
+    p = np.vstack(
+        [
+            [[-60.0, 262.0, 50.0], [-40.0, 250.0, 50.0], [565.0, 120.0, 40.0]],
+            [[1e6 + 12.0, 0.0, 5.0], [1e6, 0.0, 5.0]],
+            rng.uniform([-300, -300, -50], [900, 900, 300], size=(4000, 3)),
+        ]
+    )
+    exact, banded = f.signed_distance(p), band.distance(p)
+    near = exact < 15.0
+    np.testing.assert_allclose(banded[near], exact[near], atol=1e-9)
+    assert np.all(banded[~near] >= 15.0 - 1e-9)
+    np.testing.assert_allclose(banded[:5], [2.0, 10.0, 5.0, 7.0, -5.0])
+
+
 def test_band_at_nan_and_far_points():
     band = ClearanceBand(
         ObstacleField([Cylinder((50.0, 50.0), 10.0, (0.0, 80.0))]),

@@ -120,11 +120,11 @@ def _bin_index(u: np.ndarray, n_bins: int) -> np.ndarray:
 def _bin_table(u: np.ndarray, n_bins: int) -> np.ndarray:
     """Padded ``(n_bins, K)`` indices into ``u`` per bin; padding points at index ``len(u)``."""
     b = _bin_index(u, n_bins)
+    order = np.argsort(b, kind="stable")
     counts = np.bincount(b, minlength=n_bins)
+    starts = np.cumsum(counts) - counts
     table = np.full((n_bins, max(int(counts.max()), 1)), len(u), dtype=np.intp)
-    for i in range(n_bins):
-        idx = np.flatnonzero(b == i)
-        table[i, : len(idx)] = idx
+    table[b[order], np.arange(len(u)) - starts[b[order]]] = order
     return table
 
 
