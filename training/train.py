@@ -130,13 +130,34 @@ def load_hyperparams(algo: str, env_id: str, path: Path | None = None) -> dict[s
         table = yaml.safe_load(Path(path).read_text())
     except (OSError, yaml.YAMLError) as exc:
         raise InputError(f"{path}: cannot read hyperparameters ({exc})") from None
+    if not isinstance(table, dict):
+        raise InputError(f"{path}: expected a mapping of environment ids to hyperparameters")
     if env_id not in table:
         raise InputError(f"{path}: no entry for {env_id!r}; entries: {', '.join(table)}")
+    if not isinstance(table[env_id], dict):
+        raise InputError(f"{path}: {env_id}: expected a mapping of hyperparameters")
     hp = dict(table[env_id])
     for key in ("policy_kwargs", "normalize"):
         if key in hp:
-            hp[key] = _literal(hp[key])
+            try:
+                hp[key] = _literal(hp[key])
+            except (SyntaxError, ValueError) as exc:
+                raise InputError(
+                    f"{path}: {env_id}.{key}: cannot parse {hp[key]!r} ({exc})"
+                ) from None
     return hp
+
+
+def _check_constructor_keys(algo_cls, hp: dict[str, Any], path: Path | None) -> None:
+    """Refuse hyperparameters the algorithm does not take, before anything is written."""
+    import inspect
+
+    accepted = set(inspect.signature(algo_cls.__init__).parameters)
+    unknown = sorted(k for k in hp if k not in _ZOO_KEYS and k not in accepted)
+    if unknown:
+        raise InputError(
+            f"{path or 'hyperparameters'}: {algo_cls.__name__} takes no {', '.join(unknown)}"
+        )
 
 
 def latest_checkpoint(out: Path) -> tuple[Path, Path, int] | None:
@@ -156,11 +177,14 @@ def _make_envs(cfg: TrainConfig, hp: dict[str, Any], split: str, n_envs: int, se
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     import uav_spline_env  # noqa: F401 - registers the ids
+    from training.callbacks import CycleBank
 
     kwargs = {**hp.get("env_kwargs", {}), "split": split}
+    wrapper = None
     if split == "test":
-        # A fixed evaluation bank: the same scenarios at every evaluation, planned once.
+        # A fixed evaluation bank, planned once and gone through in full at every evaluation.
         kwargs["bank_size"] = cfg.eval_episodes
+        wrapper = CycleBank
     vec_cls = SubprocVecEnv if n_envs > 1 and cfg.vec_env == "subproc" else DummyVecEnv
     return make_vec_env(
         f"uav_spline_env:{cfg.env_id}",
@@ -168,6 +192,7 @@ def _make_envs(cfg: TrainConfig, hp: dict[str, Any], split: str, n_envs: int, se
         seed=seed,
         env_kwargs=kwargs,
         vec_env_cls=vec_cls,
+        wrapper_class=wrapper,
     )
 
 
@@ -179,11 +204,14 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     learning-rate schedule position and statistics.
     """
     import torch
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import CallbackList, EvalCallback
     from stable_baselines3.common.vec_env import VecNormalize
+
+    from training.callbacks import Checkpoints, replay_buffer_path, restore_evaluations
 
     algo_cls = _algo_class(cfg.algo)
     hp = load_hyperparams(cfg.algo, cfg.env_id, cfg.hyperparams)
+    _check_constructor_keys(algo_cls, hp, cfg.hyperparams or HYPERPARAMS_DIR / f"{cfg.algo}.yml")
     # Small MLPs: one thread is fastest and leaves the other cores to the env workers.
     torch.set_num_threads(1)
     out = Path(cfg.out)
@@ -194,6 +222,13 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     if resume and previous is None:
         # Before anything is created: a mistyped --out leaves no folder behind.
         raise InputError(f"--resume: no checkpoint in {out}")
+    if previous is not None and not previous[1].exists():
+        raise InputError(f"--resume: {previous[0]} has no normalisation statistics beside it "
+                         f"({previous[1].name})")
+    if not resume and ((out / "model.zip").exists() or latest_checkpoint(out) is not None):
+        # A fresh run would mix its checkpoints with the old run's, and --resume pick theirs.
+        raise InputError(f"--out: {out} already holds a training run; pass --resume to "
+                         "continue it, or choose another folder")
     out.mkdir(parents=True, exist_ok=True)
     norm = hp.get("normalize", False)
     norm_kwargs = (
@@ -217,6 +252,15 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         model = algo_cls.load(
             str(model_path), env=venv, device="cpu", tensorboard_log=str(out / "tb")
         )
+        # A fresh stream of scenarios and action noise: the saved seed would replay the
+        # episodes the run has already learned from.
+        model.set_random_seed(cfg.seed + model.num_timesteps)
+        if hasattr(model, "replay_buffer"):
+            buffer = replay_buffer_path(model_path, model.num_timesteps)
+            if buffer.exists():
+                model.load_replay_buffer(str(buffer))
+            else:
+                logger.warning("no replay buffer beside %s: it starts empty", model_path)
         logger.info("resumed from %s at %d steps", model_path, model.num_timesteps)
     else:
         venv = VecNormalize(venv, gamma=gamma, **norm_kwargs)
@@ -238,21 +282,29 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         _save_final(model, venv, out)
         return out / "model.zip"
 
+    off_policy = hasattr(model, "replay_buffer")
     every = max(cfg.checkpoint_freq // cfg.n_envs, 1)
+    evaluation = EvalCallback(
+        eval_env,
+        n_eval_episodes=cfg.eval_episodes,
+        eval_freq=max(cfg.eval_freq // cfg.n_envs, 1),
+        log_path=str(out / "eval"),
+        best_model_save_path=str(out / "best"),
+        deterministic=True,
+        verbose=0,
+    )
+    if previous is not None:
+        restore_evaluations(evaluation, out / "eval" / "evaluations.npz", done)
     callbacks = CallbackList(
         [
-            CheckpointCallback(
-                every, str(out / "checkpoints"), name_prefix="model", save_vecnormalize=True
+            Checkpoints(
+                every,
+                str(out / "checkpoints"),
+                name_prefix="model",
+                save_vecnormalize=True,
+                save_replay_buffer=off_policy,
             ),
-            EvalCallback(
-                eval_env,
-                n_eval_episodes=cfg.eval_episodes,
-                eval_freq=max(cfg.eval_freq // cfg.n_envs, 1),
-                log_path=str(out / "eval"),
-                best_model_save_path=str(out / "best"),
-                deterministic=True,
-                verbose=0,
-            ),
+            evaluation,
         ]
     )
 
@@ -267,12 +319,9 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
                 progress_bar=cfg.progress_bar,
             )
     except KeyboardInterrupt:
-        steps = model.num_timesteps
-        ckpt = out / "checkpoints"
-        ckpt.mkdir(exist_ok=True)
-        model.save(str(ckpt / f"model_{steps}_steps.zip"))
-        venv.save(str(ckpt / f"model_vecnormalize_{steps}_steps.pkl"))
-        logger.warning("interrupted at %d steps; checkpoint saved, continue with --resume", steps)
+        _save_checkpoint(model, venv, out / "checkpoints")
+        logger.warning("interrupted at %d steps; checkpoint saved, continue with --resume",
+                       model.num_timesteps)
         raise
     finally:
         wall = time.perf_counter() - t0
@@ -297,9 +346,26 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     return out / "model.zip"
 
 
+def _save_checkpoint(model, venv, folder: Path) -> None:
+    """The model at its current step count as a checkpoint (what ``--resume`` picks up), with
+    its statistics and, off-policy, the replay buffer."""
+    from training.callbacks import prune_replay_buffers, replay_buffer_path
+
+    steps = model.num_timesteps
+    folder.mkdir(parents=True, exist_ok=True)
+    model.save(str(folder / f"model_{steps}_steps.zip"))
+    venv.save(str(folder / f"model_vecnormalize_{steps}_steps.pkl"))
+    if hasattr(model, "replay_buffer"):
+        model.save_replay_buffer(str(replay_buffer_path(folder / "model.zip", steps)))
+        prune_replay_buffers(folder, steps)
+
+
 def _save_final(model, venv, out: Path) -> None:
+    """``model.zip`` and its statistics, and a checkpoint of it: a run shorter than
+    ``--checkpoint-freq`` has no other for ``--resume`` to continue from."""
     model.save(str(out / "model.zip"))
     venv.save(str(out / "vecnormalize.pkl"))
+    _save_checkpoint(model, venv, out / "checkpoints")
 
 
 def _write_config(out: Path, cfg: TrainConfig, hp: dict[str, Any], **extra: Any) -> None:
@@ -318,9 +384,10 @@ def _write_config(out: Path, cfg: TrainConfig, hp: dict[str, Any], **extra: Any)
         "vec_env": cfg.vec_env,
         "eval_freq": cfg.eval_freq,
         "checkpoint_freq": cfg.checkpoint_freq,
+        # As run: the CLI's --n-envs and --timesteps take the place of rl-zoo3's keys.
         "hyperparams": {
             k: (v if isinstance(v, int | float | str | bool | list | dict) else repr(v))
-            for k, v in hp.items()
+            for k, v in {**hp, "n_envs": cfg.n_envs, "n_timesteps": cfg.timesteps}.items()
         },
         "versions": {
             "python": platform.python_version(),

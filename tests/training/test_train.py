@@ -53,10 +53,46 @@ def test_tiny_train_then_resume_continues(tmp_path: Path):
         after = pickle.load(fh)
     # The statistics were restored and kept accumulating, not restarted.
     assert after.obs_rms.count > before.obs_rms.count > 1
+    # ... and from new episodes: replaying the first run's would leave the mean unchanged.
+    assert np.abs(after.obs_rms.mean - before.obs_rms.mean).max() > 1e-6
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["resumed_at"] == 512 and cfg["num_timesteps"] == 1024
+    assert cfg["hyperparams"]["n_envs"] == 1 and cfg["hyperparams"]["n_timesteps"] == 1024
     assert any((out / "checkpoints").glob("model_*_steps.zip"))
-    assert np.load(out / "eval" / "evaluations.npz")["timesteps"].size >= 1
+    # The evaluation history continues across the resume.
+    evals = np.load(out / "eval" / "evaluations.npz")["timesteps"]
+    np.testing.assert_array_equal(evals, [256, 512, 768, 1024])
+
+    # A fresh run into the same folder is refused: it would mix with this run's checkpoints.
+    assert main([*common, "--timesteps", "512"]) == 2
+
+
+def test_short_run_resumes_from_its_final_model(tmp_path: Path):
+    from stable_baselines3 import PPO
+
+    hp = yaml.safe_load((HYPERPARAMS_DIR / "ppo.yml").read_text())
+    hp["UavSplinePlace-v0"].update(n_steps=64, batch_size=64, n_epochs=1,
+                                   env_kwargs={"bank_size": 2})
+    conf = tmp_path / "ppo.yml"
+    conf.write_text(yaml.safe_dump(hp))
+    out = tmp_path / "run"
+    # Checkpoint every 10,000 steps: only the final save can be resumed from.
+    common = ["train", "--n-envs", "1", "--out", str(out), "--no-progress", "--eval-freq",
+              "1000", "--eval-episodes", "1", "--hyperparams", str(conf)]
+    assert main([*common, "--timesteps", "128"]) == 0
+    assert main([*common, "--timesteps", "256", "--resume"]) == 0
+    assert PPO.load(out / "model.zip").num_timesteps == 256
+
+
+def test_evaluation_env_goes_through_its_bank():
+    from training.callbacks import CycleBank
+
+    env = CycleBank(gymnasium.make("UavSplinePlace-v0", bank_size=3, split="test"))
+    names = []
+    for _ in range(7):
+        env.reset()
+        names.append(env.unwrapped.entry.name)
+    assert len(set(names[:3])) == 3 and names[3:6] == names[:3] and names[6] == names[0]
 
 
 def test_vec_env_choice_reaches_training(tmp_path: Path):
@@ -83,6 +119,16 @@ def test_train_rejects_bad_input(tmp_path, capsys):
     assert main(["train", "--resume", "--out", str(tmp_path / "empty")]) == 2
     assert "no checkpoint" in capsys.readouterr().err
     assert not (tmp_path / "empty").exists()  # nothing created for a mistyped --out
+    # A broken hyperparameter file: one line naming it, nothing created.
+    for text, message in [("", "expected a mapping"),
+                          ("UavSplinePlace-v0: {n_steps: 64, bogus_arg: 3}", "no bogus_arg"),
+                          ("UavSplinePlace-v0: {policy_kwargs: 'dict(x=[1'}", "cannot parse")]:
+        conf = tmp_path / "bad.yml"
+        conf.write_text(text)
+        assert main(["train", "--hyperparams", str(conf), "--out", str(tmp_path / "hp")]) == 2
+        err = capsys.readouterr().err
+        assert message in err and str(conf) in err and len(err.splitlines()) == 1
+        assert not (tmp_path / "hp").exists()
 
 
 @pytest.mark.parametrize("env_id", ["UavSplinePlace-v0", "UavSpline-v0"])
@@ -100,6 +146,17 @@ def test_sac_policy_trains_and_evaluates(tmp_path: Path, env_id, capsys):
                  "--eval-episodes", "1", "--hyperparams", str(conf)]) == 0
     policy = load_policy(str(out))
     assert policy.algo == "sac" and policy.env_id == env_id
+    if env_id == "UavSplinePlace-v0":
+        # A resume restores the replay buffer (only the newest checkpoint keeps one).
+        from stable_baselines3.common.save_util import load_from_pkl
+
+        assert main(["train", "--algo", "sac", "--env", env_id, "--n-envs", "1",
+                     "--timesteps", "96", "--out", str(out), "--no-progress", "--eval-freq",
+                     "1000", "--eval-episodes", "1", "--hyperparams", str(conf),
+                     "--resume"]) == 0
+        buffers = list((out / "checkpoints").glob("model_replay_buffer_*_steps.pkl"))
+        assert [b.name for b in buffers] == ["model_replay_buffer_96_steps.pkl"]
+        assert load_from_pkl(buffers[0]).size() == 96
     capsys.readouterr()
     args = ["evaluate", "--model", str(out), "--scenarios", "test", "--n", "2"]
     def scenario_and_j():
