@@ -226,47 +226,79 @@ def numpy_actor(policy: Any) -> tuple | None:
     return tuple(tuple(layer) for layer in layers), log_std
 
 
-@functools.lru_cache(maxsize=8)
+def _normalises_observations(normalize: Any) -> bool:
+    """Whether an rl-zoo3 ``normalize`` entry (bool or VecNormalize kwargs) scales observations."""
+    return bool(normalize.get("norm_obs", True)) if isinstance(normalize, dict) else bool(normalize)
+
+
 def load_policy(model_dir: str | Path | None = None) -> KnotPolicy:
-    """Load a policy folder written by ``uav-spline train`` (cached per path).
+    """Load a policy folder written by ``uav-spline train`` (cached per resolved path).
+
+    The folder holds ``model.zip``, ``config.json`` (the env id and env kwargs it was trained
+    with) and, when it was trained with observation normalisation, ``vecnormalize.pkl``.
 
     Raises
     ------
     SolverUnavailable
-        When the folder has no ``model.zip``, or the policy observes another observation size
-        than its env has now (trained before the observation changed).
+        When a file is missing or unreadable (the message names it), or the policy observes
+        another observation size than its env has now (trained before the observation
+        changed).
     """
-    import gymnasium
-
     path = Path(model_dir) if model_dir is not None else DEFAULT_POLICY_DIR
+    return _load_policy(path.expanduser().resolve())
+
+
+@functools.lru_cache(maxsize=8)
+def _load_policy(path: Path) -> KnotPolicy:
+    import gymnasium
+    from stable_baselines3 import PPO, SAC
+
     zip_path = path / "model.zip" if path.is_dir() else path
     folder = zip_path.parent
     if not zip_path.exists():
         raise SolverUnavailable(f"no trained policy at {zip_path}")
-    from stable_baselines3 import PPO, SAC
-
     cfg_path = folder / "config.json"
-    cfg = json.loads(cfg_path.read_text()) if cfg_path.exists() else {}
+    if not cfg_path.exists():
+        raise SolverUnavailable(
+            f"{cfg_path}: missing (uav-spline train writes it: the policy's env and settings)"
+        )
+    try:
+        cfg = json.loads(cfg_path.read_text())
+    except (OSError, ValueError) as exc:
+        raise SolverUnavailable(f"{cfg_path}: cannot read ({exc})") from None
     algo = str(cfg.get("algo", "ppo"))
     algo_cls = {"ppo": PPO, "sac": SAC}.get(algo)
     if algo_cls is None:
-        raise SolverUnavailable(f"policy {zip_path}: unsupported algorithm {algo!r} (ppo or sac)")
-    model = algo_cls.load(str(zip_path), device="cpu")
+        raise SolverUnavailable(f"{cfg_path}: algo: unsupported {algo!r} (ppo or sac)")
+    try:
+        model = algo_cls.load(str(zip_path), device="cpu")
+    except Exception as exc:  # noqa: BLE001 - SB3 raises anything from zip, torch or pickle
+        raise SolverUnavailable(f"{zip_path}: cannot load ({type(exc).__name__}: {exc})") from None
+    hyperparams = cfg.get("hyperparams", {}) or {}
     dim = int(np.prod(model.observation_space.shape))
     mean, var, clip_obs, eps = np.zeros(dim), np.ones(dim), np.inf, 0.0
     stats = folder / "vecnormalize.pkl"
     if stats.exists():
-        with open(stats, "rb") as fh:
-            norm = pickle.load(fh)
+        try:
+            with open(stats, "rb") as fh:
+                norm = pickle.load(fh)
+        except Exception as exc:  # noqa: BLE001 - a damaged pickle raises anything
+            raise SolverUnavailable(f"{stats}: cannot read ({type(exc).__name__})") from None
         if norm.norm_obs:
             mean, var = norm.obs_rms.mean, norm.obs_rms.var
             clip_obs, eps = float(norm.clip_obs), float(norm.epsilon)
+    elif _normalises_observations(hyperparams.get("normalize", False)):
+        raise SolverUnavailable(
+            f"{stats}: missing (the policy was trained on normalised observations)"
+        )
     env_id = str(cfg.get("env_id", "UavSplinePlace-v0"))
-    env_kwargs = dict(cfg.get("hyperparams", {}).get("env_kwargs", {}) or {})
+    env_kwargs = dict(hyperparams.get("env_kwargs", {}) or {})
     n_control = int(env_kwargs.get("n_control", 14))
     n_bins = int(env_kwargs.get("n_bins", 16))
     alpha = float(env_kwargs.get("alpha", DEFAULT_ALPHA))
-    env = gymnasium.spec(env_id).make(**env_kwargs)  # builds no scenario: just the spaces
+    # Just the spaces: without its scenario source (a relative path, or a large bank).
+    spaces_kwargs = {k: v for k, v in env_kwargs.items() if k not in ("scenarios", "bank_size")}
+    env = gymnasium.spec(env_id).make(**spaces_kwargs)
     expected = int(np.prod(env.observation_space.shape))
     env.close()
     if dim != expected:

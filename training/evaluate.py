@@ -37,7 +37,8 @@ def evaluate_policy(model_dir: Path, scenarios, samples: int = 1) -> list[dict[s
     from agents.learned import PPORefineEnvSolver, PPOSolver, load_policy
     from agents.registry import SolverUnavailable
     from training.report import row_from_solution
-    from uav_spline_env.config import SplineConfig
+    from uav_spline_env.config import CostConfig, SplineConfig
+    from uav_spline_env.envs.scenario_source import cost_config_from
     from uav_spline_env.evaluation import warm_up
     from uav_spline_env.problem import Problem
 
@@ -52,10 +53,13 @@ def evaluate_policy(model_dir: Path, scenarios, samples: int = 1) -> list[dict[s
     except SolverUnavailable as exc:
         raise InputError(f"--model: {exc}") from None
     chord = ChordSolver()
+    # Scored, like the policy was trained, under its env's cost (a preset or the default).
+    cost = cost_config_from(solver.policy.env_kwargs.get("cost", CostConfig()))
+    spline = SplineConfig(n_control=solver.policy.n_control)
     warm_up()  # kernels compiled or loaded before the solver's clock starts
     rows = []
     for sc in scenarios:
-        problem = Problem.from_scenario(sc, spline=SplineConfig(n_control=solver.policy.n_control))
+        problem = Problem.from_scenario(sc, spline=spline, cost_config=cost)
         sol = solver.solve(problem, seed=0)
         row = row_from_solution(sol)
         row["chord_cost_total"] = chord.solve(problem).evaluation.total

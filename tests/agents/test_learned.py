@@ -139,3 +139,58 @@ def test_evaluate_command_rolls_out_a_refine_env_policy(capsys):
     assert "paper-like-9001" in out and "2 scenarios: median J/chord" in out
     assert main([*args, "--samples", "4"]) == 2
     assert "--samples" in capsys.readouterr().err
+
+
+def _policy_copy(tmp_path, name="pol"):
+    import shutil
+
+    folder = tmp_path / name
+    shutil.copytree(DEFAULT_POLICY_DIR, folder)
+    return folder
+
+
+def test_policy_folder_problems_are_refused_naming_the_file(tmp_path, capsys):
+    import json
+
+    from training.cli import main
+
+    cases = {}
+    folder = _policy_copy(tmp_path, "no_stats")
+    (folder / "vecnormalize.pkl").unlink()
+    cases[folder] = "vecnormalize.pkl: missing"
+    folder = _policy_copy(tmp_path, "no_config")
+    (folder / "config.json").unlink()
+    cases[folder] = "config.json: missing"
+    for name in ("config.json", "model.zip", "vecnormalize.pkl"):
+        folder = _policy_copy(tmp_path, f"bad_{name}")
+        (folder / name).write_text("{trunc")
+        cases[folder] = f"{name}: cannot"
+    for folder, message in cases.items():
+        assert main(["evaluate", "--model", str(folder), "--n", "1"]) == 2, folder
+        err = capsys.readouterr().err
+        assert message in err and len(err.splitlines()) == 1, err
+    # The policy's cost preset is the one it is scored under.
+    folder = _policy_copy(tmp_path, "surveillance")
+    cfg = json.loads((folder / "config.json").read_text())
+    cfg["hyperparams"]["env_kwargs"]["cost"] = "surveillance"
+    (folder / "config.json").write_text(json.dumps(cfg))
+    rows = {}
+    for model in (DEFAULT_POLICY_DIR, folder):
+        assert main(["evaluate", "--model", str(model), "--n", "1"]) == 0
+        rows[model] = capsys.readouterr().out.splitlines()[1].split()[1:3]  # J, J chord
+    assert rows[folder] != rows[DEFAULT_POLICY_DIR]
+
+
+def test_policy_loads_by_relative_path_from_anywhere(tmp_path, monkeypatch):
+    import json
+
+    folder = _policy_copy(tmp_path)
+    # A relative scenario folder in the training kwargs is not needed to load the policy.
+    cfg = json.loads((folder / "config.json").read_text())
+    cfg["hyperparams"]["env_kwargs"]["scenarios"] = "somewhere/relative"
+    (folder / "config.json").write_text(json.dumps(cfg))
+    monkeypatch.chdir(tmp_path)
+    here = load_policy("pol")
+    assert here.path == folder.resolve()
+    monkeypatch.chdir(folder)
+    assert load_policy(".") is here  # one cache entry per folder, whatever the spelling

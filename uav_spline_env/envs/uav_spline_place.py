@@ -320,7 +320,9 @@ class UavSplinePlaceEnv(SplineEnvBase):
         if e is None or self._done:
             raise ResetNeeded("call reset() before step(); episodes are one step long")
         p = e.problem
-        t = knots_from_action(p, action, self.alpha, base_knots=e.chord_knots)
+        # One placement per step: knots_from_action alone would also take a batch.
+        a = check_action(action, self.action_space.shape)
+        t = knots_from_action(p, a, self.alpha, base_knots=e.chord_knots)
         full = p.full_knots(t)
         c = p.fit(t)
         res = p.cost(full, c)

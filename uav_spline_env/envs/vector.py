@@ -50,9 +50,13 @@ class UavSplineVectorEnv(VectorEnv):
     Parameters
     ----------
     num_envs : int
+    horizon : int, optional
+        Episode length the observation's step fraction counts to, as the single env's
+        (default ``max_episode_steps``, else 50).
     max_episode_steps : int, optional
-        Episode length (the single env's ``horizon``); ``gymnasium.make_vec`` passes the
-        registration's 50.
+        Time limit: episodes are truncated after ``min(horizon, max_episode_steps)`` steps, as
+        ``gymnasium.make(id, horizon=..., max_episode_steps=...)`` truncates the single env.
+        ``gymnasium.make_vec`` passes the registration's 50.
     info_metrics : {"never", "final", "always"}
         Default ``"never"``: the exact dense metrics cost ~2 ms per env.
     **kwargs
@@ -86,6 +90,7 @@ class UavSplineVectorEnv(VectorEnv):
         knot_step_fraction: float = 0.5,
         max_offset_step_m: float = 10.0,
         max_offset_m: float = 200.0,
+        horizon: int | None = None,
         max_episode_steps: int | None = None,
         info_metrics: str = "never",
     ) -> None:
@@ -108,7 +113,7 @@ class UavSplineVectorEnv(VectorEnv):
             knot_step_fraction=knot_step_fraction,
             max_offset_step_m=max_offset_step_m,
             max_offset_m=max_offset_m,
-            horizon=int(max_episode_steps or DEFAULT_MAX_EPISODE_STEPS),
+            horizon=int(horizon or max_episode_steps or DEFAULT_MAX_EPISODE_STEPS),
             info_metrics="never",
         )
         tp = self.template
@@ -116,6 +121,9 @@ class UavSplineVectorEnv(VectorEnv):
         self.render_mode = render_mode
         self.info_metrics = info_metrics
         self.horizon = tp.horizon
+        if max_episode_steps is not None and int(max_episode_steps) < 1:
+            raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps!r}")
+        self.max_episode_steps = min(self.horizon, int(max_episode_steps or self.horizon))
         self.single_observation_space = tp.observation_space
         self.single_action_space = tp.action_space
         self.observation_space = batch_space(tp.observation_space, N)
@@ -207,7 +215,7 @@ class UavSplineVectorEnv(VectorEnv):
             reward = -np.minimum(j / e.j0, REWARD_CLIP)
         self._last_c, self._last_j = c_now, j
         obs = self._observation(e.featurizer(res), j, res.terms)
-        done = self._t >= self.horizon
+        done = self._t >= self.max_episode_steps
         infos = self._infos(j, res.terms, done)
         terminated = np.zeros(N, dtype=bool)
         truncated = np.full(N, done)

@@ -128,6 +128,14 @@ def test_same_seed_same_rollout(make_env, env_id: str) -> None:
             assert ia["scenario"] == ib["scenario"]
 
 
+@pytest.mark.parametrize("env_id", IDS)
+def test_step_refuses_a_batch_of_actions(make_env, env_id: str) -> None:
+    env = make_env(env_id, bank_size=1)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros((3,) + env.action_space.shape, dtype=np.float32))
+
+
 def test_different_seeds_draw_the_bank(make_env) -> None:
     env = make_env(IDS[0], bank_size=2)
     names = {env.reset(seed=s)[1]["scenario"] for s in range(12)}

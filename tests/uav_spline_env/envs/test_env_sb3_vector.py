@@ -52,6 +52,13 @@ def test_make_vec_uses_vector_entry_point() -> None:
     assert obs.shape == (3, 115) and venv.observation_space.contains(obs)
     venv.close()
     venv.close()
+    # The single env's horizon argument works through make_vec as well.
+    venv = gym.make_vec("uav_spline_env:UavSpline-v0", num_envs=2, horizon=3, **SMALL)
+    venv.reset(seed=0)
+    for t in range(3):
+        _, _, _, trunc, _ = venv.step(np.zeros(venv.action_space.shape, np.float32))
+        assert trunc.all() == (t == 2)
+    venv.close()
 
 
 @pytest.mark.parametrize("mode", ["knots", "control_points", "both"])
