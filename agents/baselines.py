@@ -79,6 +79,9 @@ def fitpack_knots(problem: Problem, smoothing_m: float | None = None) -> np.ndar
     sigma = problem.cost_config.data_scale_m if smoothing_m is None else smoothing_m
     W = len(problem.waypoints)
     k = problem.degree
+    if W <= k:
+        # FITPACK needs more points than the degree; so few need no interior knot anyway.
+        return np.empty(0)
     with warnings.catch_warnings(record=True) as caught:
         # With the knot count capped FITPACK may stop short of fp = s and warn; its
         # approximation is still what we want (the best knots it found within the cap).

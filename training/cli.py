@@ -11,6 +11,7 @@ import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from training.errors import InputError, check_output
 
@@ -107,8 +108,28 @@ def seed_int(text: str) -> int:
     return _int_at_least(text, 0, ">= 0")
 
 
+#: Most control points ``--n-control`` takes (the fit's matrices grow with it).
+MAX_N_CONTROL = 1000
+
+
+def n_control_int(text: str) -> int:
+    """argparse type: a control-point count, at most :data:`MAX_N_CONTROL` (the lower bound,
+    degree + 1, is :class:`~uav_spline_env.config.SplineConfig`'s check)."""
+    value = _int_at_least(text, 1, "positive")
+    if value > MAX_N_CONTROL:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_N_CONTROL}, got {value}")
+    return value
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line, like every other input error."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} -h)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="uav-spline",
         description="Adaptive B-spline UAV path smoothing: solvers, RL, comparison.",
     )
@@ -121,7 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--out", type=Path, required=True, help="solution JSON to write")
     p.add_argument(
-        "--n-control", type=positive_int, default=14, help="control points (default 14)"
+        "--n-control", type=n_control_int, default=14, help="control points (default 14)"
     )
     p.add_argument(
         "--preset", default="default", help="cost preset: default, surveillance, search_and_rescue"

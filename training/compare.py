@@ -22,13 +22,14 @@ default list with a logged note.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import logging
 import os
 import re
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -39,11 +40,12 @@ from training.cli import positive_int
 from training.errors import InputError, check_output
 from training.interrupts import sigint_ignored, sigterm_as_interrupt
 from training.report import format_markdown, read_rows, row_from_solution, row_key, write_rows
+from uav_spline_env.config import CostConfig, SplineConfig
 from uav_spline_env.evaluation import warm_up
-from uav_spline_env.io import load_scenario
+from uav_spline_env.io import load_scenario, write_text_atomic
 from uav_spline_env.problem import Problem
 from uav_spline_env.scenarios import SUITES, suite
-from uav_spline_env.solution import read_solution, write_solution
+from uav_spline_env.solution import Solution, read_solution, write_solution
 from uav_spline_env.world import Scenario
 
 __all__ = ["Task", "add_arguments", "resolve_methods", "resolve_scenarios", "run", "solve_task"]
@@ -69,6 +71,8 @@ class Task:
     seed : int
     solution_path : str
         Where the worker writes the solution file.
+    inputs : str
+        :func:`inputs_digest` of the run, stored in its solution file.
     """
 
     scenario: Scenario
@@ -76,6 +80,19 @@ class Task:
     method: str
     seed: int
     solution_path: str
+    inputs: str
+
+
+def inputs_digest(scenario: Scenario, waypoints: np.ndarray, method: str, seed: int) -> str:
+    """Digest of everything a run's result depends on but the code: the scenario, its raw
+    track, the spline and cost settings, the solver's configuration and the seed."""
+    h = hashlib.sha256()
+    for part in (repr(scenario), repr(SplineConfig()), repr(CostConfig()),
+                 repr(make_solver(method)), str(seed)):
+        h.update(part.encode())
+        h.update(b"\0")
+    h.update(np.ascontiguousarray(waypoints, dtype=float).tobytes())
+    return h.hexdigest()[:16]
 
 
 def solve_task(task: Task) -> dict[str, object]:
@@ -83,7 +100,7 @@ def solve_task(task: Task) -> dict[str, object]:
     problem = Problem(task.scenario, task.waypoints)
     warm_up()  # kernels compiled or loaded before the solver's clock starts
     solution = make_solver(task.method).solve(problem, seed=task.seed)
-    write_solution(task.solution_path, solution)
+    write_solution(task.solution_path, replace(solution, inputs=task.inputs))
     return row_from_solution(solution)
 
 
@@ -167,8 +184,13 @@ def resolve_methods(spec: str | None) -> list[str]:
 
 
 def _file_stem(name: str) -> str:
-    """A scenario or method name made safe for a file name."""
-    return re.sub(r"[^A-Za-z0-9_.+-]", "_", name)
+    """A scenario or method name made safe for a file name, and unique: a name that had to be
+    changed (other characters, or longer than 64) gets a digest of itself appended, so
+    ``"a b"`` and ``"a_b"`` do not share files."""
+    stem = re.sub(r"[^A-Za-z0-9_.+-]", "_", name)[:64]
+    if stem == name:
+        return stem
+    return f"{stem}-{hashlib.sha256(name.encode()).hexdigest()[:8]}"
 
 
 def solution_file(out: Path, scenario: str, method: str, seed: int) -> Path:
@@ -181,24 +203,33 @@ def task_key(task: Task) -> tuple[str, str, int]:
     return task.scenario.name, task.method, task.seed
 
 
+def _finished(task: Task) -> Solution | None:
+    """The task's solution file if it holds this very run: readable, and written for the same
+    inputs (a scenario edited since, or another setting, means the run is redone)."""
+    path = Path(task.solution_path)
+    if not path.is_file():
+        return None
+    try:
+        sol = read_solution(path)
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
+    return sol if sol.inputs == task.inputs else None
+
+
 def _recover_rows(tasks: list[Task], rows: dict[tuple[str, str, int], dict[str, object]]) -> int:
     """Add the rows of runs whose solution file exists but whose row is missing; how many.
 
     A run finishes in its worker by writing the solution file (atomically); its row reaches
     ``results.csv`` in the main process. A run that finished as the sweep was interrupted
     therefore has its file but no row: the row is rebuilt from the file rather than re-run.
-    An unreadable or foreign file is left for the run to redo.
+    An unreadable or stale file is left for the run to redo.
     """
     recovered = 0
     for task in tasks:
-        path = Path(task.solution_path)
-        if task_key(task) in rows or not path.is_file():
+        if task_key(task) in rows:
             continue
-        try:
-            sol = read_solution(path)
-        except (OSError, ValueError, KeyError, TypeError):
-            continue
-        if (sol.scenario, sol.method, sol.seed) == task_key(task):
+        sol = _finished(task)
+        if sol is not None:
             rows[task_key(task)] = row_from_solution(sol)
             recovered += 1
     return recovered
@@ -305,17 +336,15 @@ def _single_threaded_blas() -> Iterator[None]:
                 os.environ[k] = v
 
 
-def _figures(out: Path, problems: dict[str, Problem], methods: list[str], seeds: int) -> None:
+def _figures(out: Path, problems: dict[str, Problem], tasks: list[Task]) -> None:
+    """The figures of the runs that finished (a failed run's file is left out)."""
     from training.figures import convergence_figure, curvature_figure, paths_figure
 
     fig_dir = out / "figures"
+    done = {task_key(t): sol for t in tasks if (sol := _finished(t)) is not None}
     histories: dict[str, dict[str, tuple]] = {}
     for name, problem in problems.items():
-        sols = {}
-        for m in methods:
-            path = solution_file(out, name, m, 0)
-            if path.is_file():
-                sols[m] = read_solution(path)
+        sols = {m: sol for (s, m, seed), sol in done.items() if s == name and seed == 0}
         if not sols:
             continue
         stem = _file_stem(name)
@@ -324,21 +353,14 @@ def _figures(out: Path, problems: dict[str, Problem], methods: list[str], seeds:
                          fig_dir / f"{stem}__curvature.png")
         searches = {}
         for m in SEARCH_METHODS:
-            if m in methods:
-                runs = [solution_file(out, name, m, s) for s in range(seeds)]
-                runs_read = tuple(read_solution(p) for p in runs if p.is_file())
-                if runs_read:
-                    searches[m] = runs_read
+            runs = tuple(sol for (s, method, _), sol in sorted(done.items(), key=lambda kv: kv[0])
+                         if s == name and method == m)
+            if runs:
+                searches[m] = runs
         if searches:
             histories[name] = searches
     if histories:
         convergence_figure(histories, fig_dir / "convergence.png")
-
-
-def _write_text_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -356,13 +378,18 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / "results.csv"
     rows = read_rows(csv_path)
-    tasks = [Task(s, problems[s.name].waypoints, m, seed, str(solution_file(out, s.name, m, seed)))
+    tasks = [Task(s, problems[s.name].waypoints, m, seed, str(solution_file(out, s.name, m, seed)),
+                  inputs_digest(s, problems[s.name].waypoints, m, seed))
              for s in scenarios for m in methods for seed in range(seeds)]
+    pending = [t for t in tasks if _finished(t) is None]
+    # Rows of runs to redo (stale, damaged or missing files) go now: a failed redo must not
+    # leave the old result standing.
+    stale = [rows.pop(task_key(t)) for t in pending if task_key(t) in rows]
     recovered = _recover_rows(tasks, rows)
-    if recovered:
+    if recovered or stale:
         write_rows(csv_path, rows.values())
+    if recovered:
         logger.info("compare: %d finished runs recovered from their solution files", recovered)
-    pending = [t for t in tasks if not (task_key(t) in rows and Path(t.solution_path).is_file())]
     logger.info("compare: %d runs, %d already done, %d to do", len(tasks),
                 len(tasks) - len(pending), len(pending))
     failures = _run_tasks(pending, rows, csv_path, int(args.workers), len(tasks))
@@ -370,9 +397,9 @@ def run(args: argparse.Namespace) -> int:
     wanted = {task_key(t) for t in tasks}
     selected = [r for k, r in rows.items() if k in wanted]
     text = format_markdown(selected, methods, [s.name for s in scenarios], seeds)
-    _write_text_atomic(out / "results.md", text)
+    write_text_atomic(out / "results.md", text)
     if not args.no_figures:
-        _figures(out, problems, methods, seeds)
+        _figures(out, problems, tasks)
     print(text, end="")
     print(f"\nwrote {csv_path}, {out / 'results.md'} and {len(tasks) - len(failures)} solution "
           f"files ({len(tasks) - len(pending)} reused) under {out}")

@@ -9,9 +9,9 @@ mean against the ``chord`` method's mean in percent.
 from __future__ import annotations
 
 import csv
+import io
 import math
 import os
-import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +20,7 @@ import numpy as np
 from scipy import stats
 
 from uav_spline_env.cost import TERMS
+from uav_spline_env.io import write_text_atomic
 from uav_spline_env.solution import Solution
 
 __all__ = [
@@ -134,20 +135,13 @@ def write_rows(
     rows: Iterable[Mapping[str, object]],
     columns: Sequence[str] = COLUMNS,
 ) -> None:
-    """Write rows as CSV atomically (temporary file in the same folder, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            writer = csv.writer(fh)
-            writer.writerow(columns)
-            for row in rows:
-                writer.writerow([_cell(row[name]) for name in columns])
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write rows as CSV atomically (:func:`uav_spline_env.io.write_text_atomic`)."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([_cell(row[name]) for name in columns])
+    write_text_atomic(path, buffer.getvalue())
 
 
 @dataclass(frozen=True)

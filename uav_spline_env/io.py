@@ -50,6 +50,7 @@ __all__ = [
     "save_scenario",
     "scenario_from_dict",
     "scenario_to_dict",
+    "write_text_atomic",
 ]
 
 logger = logging.getLogger(__name__)
@@ -386,11 +387,36 @@ def _dumps(d: dict) -> str:
     return "{\n" + ",\n".join(lines) + "\n}\n"
 
 
+def write_text_atomic(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to ``path`` so that ``path`` never holds a partial file.
+
+    The text goes to a temporary file in the same folder (created if missing), is flushed to
+    disk, gets the permissions a plain ``open`` would give (``0o666`` less the umask), and is
+    renamed over ``path``. Written as is (no newline translation). Every output file of the
+    project (scenarios, solutions, tables, configs) is written this way.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
 def save_scenario(s: Scenario, path: str | os.PathLike) -> None:
     """Write a scenario as JSON, atomically (temp file in the same folder, then ``os.replace``).
 
     The scenario is validated first (as :func:`load_scenario` would), so a file that could not
-    be loaded back is never written. The parent folder must exist.
+    be loaded back is never written. The parent folder is created if missing.
 
     Parameters
     ----------
@@ -406,21 +432,5 @@ def save_scenario(s: Scenario, path: str | os.PathLike) -> None:
     data = scenario_to_dict(s)
     scenario_from_dict(data, source=str(path))
     text = _dumps(data)
-    path.parent.mkdir(parents=True, exist_ok=True)  # as write_solution does
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    write_text_atomic(path, text)
     logger.debug("saved scenario %s to %s", s.name, path)

@@ -12,21 +12,21 @@ File format (JSON, DESIGN.md)::
      "evaluations": N, "history": [best J per generation or step, ...]}
 
 ``scipy.interpolate.BSpline(knots, control_points, degree)`` reproduces the curve exactly.
-``seed`` and ``history`` are optional extras (``history`` is empty for one-shot methods).
+``seed`` and ``history`` are optional extras (``history`` is empty for one-shot methods), and
+so is ``inputs``, the digest ``uav-spline compare`` checks before reusing a file.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from uav_spline_env.bspline import Spline
 from uav_spline_env.evaluation import Evaluation
+from uav_spline_env.io import write_text_atomic
 from uav_spline_env.metrics import Metrics
 
 __all__ = ["Solution", "read_solution", "write_json_atomic", "write_solution"]
@@ -51,6 +51,9 @@ class Solution:
     seed : int or None
     history : tuple of float
         Best J after each generation / iteration, for convergence plots.
+    inputs : str or None
+        Digest of what the run depended on (scenario, raw track, settings, method, seed), set
+        by ``uav-spline compare``: it reuses a solution file only when the digest still matches.
     """
 
     scenario: str
@@ -61,12 +64,13 @@ class Solution:
     evaluations: int
     seed: int | None = None
     history: tuple[float, ...] = field(default_factory=tuple)
+    inputs: str | None = None
 
     def to_dict(self) -> dict:
         """The JSON-ready solution-file mapping."""
         metrics = self.evaluation.metrics.as_dict()
         metrics["compute_time_s"] = float(self.compute_time_s)
-        return {
+        data = {
             "scenario": self.scenario,
             "method": self.method,
             "seed": self.seed,
@@ -84,6 +88,9 @@ class Solution:
             "evaluations": int(self.evaluations),
             "history": [float(v) for v in self.history],
         }
+        if self.inputs is not None:
+            data["inputs"] = self.inputs
+        return data
 
     @classmethod
     def from_dict(cls, data: dict) -> Solution:
@@ -108,22 +115,13 @@ class Solution:
             evaluations=int(data.get("evaluations", 0)),
             seed=data.get("seed"),
             history=tuple(data.get("history", ())),
+            inputs=data.get("inputs"),
         )
 
 
 def write_json_atomic(path: str | os.PathLike, data: object) -> None:
-    """Write JSON to ``path`` atomically (temp file in the same folder, then ``os.replace``)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh, indent=1, allow_nan=True)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write JSON to ``path`` atomically (:func:`uav_spline_env.io.write_text_atomic`)."""
+    write_text_atomic(path, json.dumps(data, indent=1, allow_nan=True) + "\n")
 
 
 def write_solution(path: str | os.PathLike, solution: Solution) -> None:

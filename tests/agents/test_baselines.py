@@ -40,3 +40,15 @@ def test_plain_fits_cut_corners_and_say_so(problems):
     # somewhere in the default suite, and the solutions must show it.
     flags = [make_solver("chord").solve(pb).evaluation.metrics.collision_free for pb in problems]
     assert not all(flags)
+
+
+def test_fitpack_on_a_track_of_fewer_points_than_its_degree_needs():
+    # A 50 m hop: the planner's track has 3 waypoints, FITPACK needs more than the degree.
+    from uav_spline_env.world import Scenario
+
+    scenario = Scenario("hop", ((0, 1000), (0, 1000), (0, 300)), (10, 10, 20), (60, 10, 20))
+    problem = Problem.from_scenario(scenario)
+    assert len(problem.waypoints) <= problem.degree
+    sol = make_solver("fitpack").solve(problem)
+    np.testing.assert_allclose(sol.spline(np.array([0.0, 1.0])), [[10, 10, 20], [60, 10, 20]])
+    assert sol.evaluation.metrics.collision_free

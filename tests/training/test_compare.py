@@ -76,6 +76,49 @@ def test_compare_writes_rows_and_solutions_then_resumes(scenario_dir, tmp_path, 
     assert done == ["chord"]
     assert len(_csv(out / "results.csv")) == 2
 
+    # A damaged solution file is redone too (with the figures, which read every file).
+    done.clear()
+    (out / "solutions" / "wall-gap__uniform__seed0.json").write_text("{trunc")
+    assert main(["compare", "--scenarios", str(scenario_dir), "--methods", CHEAP, "--out",
+                 str(out), "--workers", "1"]) == 0
+    assert done == ["uniform"]
+    read_solution(out / "solutions" / "wall-gap__uniform__seed0.json")
+
+    # Outputs are readable like any file the user writes (not mkstemp's 0600).
+    for name in ("results.csv", "results.md", "solutions/wall-gap__chord__seed0.json"):
+        assert (out / name).stat().st_mode & 0o044 == 0o044, name
+
+
+def test_compare_redoes_runs_whose_scenario_changed(tmp_path, monkeypatch):
+    scenarios = tmp_path / "scen"
+    save_scenario(wall_gap(), scenarios / "wall-gap.json")
+    out = tmp_path / "run"
+    assert _compare(scenarios, out) == 0
+    before = {r["method"]: r["cost_total"] for r in _csv(out / "results.csv")}
+    # Same name, new content: a bigger buffer. Reusing the old files would be wrong.
+    save_scenario(dataclasses.replace(wall_gap(), buffer=8.0), scenarios / "wall-gap.json")
+    done = []
+    original = compare.solve_task
+    monkeypatch.setattr(compare, "solve_task", lambda t: done.append(t.method) or original(t))
+    assert _compare(scenarios, out) == 0
+    assert sorted(done) == ["chord", "uniform"]
+    after = {r["method"]: r["cost_total"] for r in _csv(out / "results.csv")}
+    assert after.keys() == before.keys() and all(after[m] != before[m] for m in before)
+    done.clear()
+    assert _compare(scenarios, out) == 0 and done == []  # and now it is reused
+
+
+def test_scenario_names_that_differ_only_in_odd_characters_keep_apart(tmp_path):
+    scenarios = tmp_path / "scen"
+    long_name = "w" * 300
+    for i, name in enumerate(["a b", "a_b", long_name]):
+        save_scenario(dataclasses.replace(wall_gap(), name=name), scenarios / f"s{i}.json")
+    out = tmp_path / "run"
+    assert _compare(scenarios, out, "chord") == 0
+    files = sorted((out / "solutions").glob("*.json"))
+    assert len(files) == 3 and all(len(f.name) < 120 for f in files)
+    assert {read_solution(f).scenario for f in files} == {"a b", "a_b", long_name}
+
 
 def test_compare_in_worker_processes_with_figures(scenario_dir, tmp_path):
     out = tmp_path / "par"
