@@ -338,21 +338,13 @@ class ClearanceBand:
         self.shape = (1, 1) if unlimited else tuple(
             int(v) for v in np.maximum(np.ceil(extent / self.cell), 1)
         )
-        cell = self.cell
-        if unlimited:
-            near = np.ones((1, len(field)), dtype=bool)
-        else:
-            nx, ny = self.shape
-            lo = self.origin + cell * np.stack(
-                np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij"), -1
-            ).reshape(-1, 2)
-            # Horizontal distance from each cell rectangle to each footprint's rectangle core,
-            # minus the corner radius: <= reach means the obstacle can be within reach.
-            o_lo, o_hi = np.c_[cx - hx, cy - hy], np.c_[cx + hx, cy + hy]
-            near = _rect_gap(lo[:, None, :], lo[:, None, :] + cell, o_lo, o_hi) - r <= reach
-        # Candidate lists per cell in compressed form: cell i owns entries start[i]:start[i+1].
-        self.start, self.index = _compressed(near)
         nx, ny = self.shape
+        if unlimited:
+            self.start = np.array([0, len(field)], dtype=np.intp)
+            self.index = np.arange(len(field), dtype=np.intp)
+        else:
+            self.start, self.index = _candidates(self.origin, self.cell, self.shape,
+                                                 self.params[:5], self.reach)
         self._kernel_args = (
             *self.origin,
             1.0 / self.cell,
@@ -481,12 +473,53 @@ def _extruded_gradient(x, y, z, prm, j, g):
     g[0], g[1], g[2] = w2 * g2x, w2 * g2y, wz * sz
 
 
-def _compressed(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Row-compressed True columns of ``mask``: ``(start (rows + 1,), index (nnz,))``."""
-    rows, cols = np.nonzero(mask)
-    start = np.zeros(mask.shape[0] + 1, dtype=np.intp)
-    np.cumsum(np.bincount(rows, minlength=mask.shape[0]), out=start[1:])
-    return start, cols.astype(np.intp)
+def _candidates(
+    origin: np.ndarray, cell: float, shape: tuple[int, int], footprints: np.ndarray, reach: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Obstacles that can come within ``reach`` of each grid cell, row-compressed.
+
+    Parameters
+    ----------
+    origin : ndarray, shape (2,)
+        Lower corner of cell 0, m.
+    cell : float
+        Cell size, m.
+    shape : (nx, ny)
+        Cell ``(i, j)`` is number ``i * ny + j``.
+    footprints : ndarray, shape (5, K)
+        ``cx, cy, hx, hy, r`` of each obstacle (rounded rectangles).
+    reach : float
+
+    Returns
+    -------
+    start : ndarray, shape (nx * ny + 1,)
+    index : ndarray
+        Cell ``c`` lists obstacles ``index[start[c]:start[c + 1]]``, ascending.
+    """
+    nx, ny = shape
+    cx, cy, hx, hy, r = footprints
+    core_lo, core_hi = np.stack([cx - hx, cy - hy], -1), np.stack([cx + hx, cy + hy], -1)
+    # Only the block of cells around each footprint's box can be within reach (one cell of
+    # slack against rounding); every cell of every block is then tested exactly, in one go.
+    first = np.floor((core_lo - (r + reach)[:, None] - origin) / cell).astype(np.intp) - 1
+    last = np.floor((core_hi + (r + reach)[:, None] - origin) / cell).astype(np.intp) + 1
+    first = np.maximum(first, 0)
+    last = np.minimum(last, np.array([nx - 1, ny - 1]))
+    size = np.maximum(last - first + 1, 0)
+    count = size[:, 0] * size[:, 1]
+    owner = np.repeat(np.arange(len(count)), count)
+    local = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
+    ii = first[owner, 0] + local // np.maximum(size[owner, 1], 1)
+    jj = first[owner, 1] + local % np.maximum(size[owner, 1], 1)
+    lo = origin + cell * np.stack([ii, jj], axis=-1)
+    # Horizontal distance from the cell rectangle to the footprint's rectangle core, minus the
+    # corner radius: <= reach means the obstacle can be within reach of the cell.
+    near = _rect_gap(lo, lo + cell, core_lo[owner], core_hi[owner]) - r[owner] <= reach
+    cell_of, owner = ii[near] * ny + jj[near], owner[near]
+    order = np.lexsort((owner, cell_of))
+    start = np.zeros(nx * ny + 1, dtype=np.intp)
+    np.cumsum(np.bincount(cell_of, minlength=nx * ny), out=start[1:])
+    return start, owner[order].astype(np.intp)
 
 
 def _rect_gap(lo: np.ndarray, hi: np.ndarray, olo: np.ndarray, ohi: np.ndarray) -> np.ndarray:
