@@ -23,6 +23,7 @@ def _smooth(args: argparse.Namespace) -> int:
     from uav_spline_env.config import SplineConfig, preset
     from uav_spline_env.evaluation import warm_up
     from uav_spline_env.io import load_scenario
+    from uav_spline_env.planner import PlanningError
     from uav_spline_env.problem import Problem
     from uav_spline_env.solution import write_solution
 
@@ -47,7 +48,10 @@ def _smooth(args: argparse.Namespace) -> int:
             f"--n-control: method {args.method} was trained for {trained} control points, "
             f"got {args.n_control}"
         )
-    problem = Problem.from_scenario(scenario, spline=spline, cost_config=cost_config)
+    try:
+        problem = Problem.from_scenario(scenario, spline=spline, cost_config=cost_config)
+    except PlanningError as exc:
+        raise PlanningError(f"{args.scenario}: {exc}") from None
     warm_up()  # kernels compiled or loaded before the solver's clock starts
     solution = solver.solve(problem, seed=args.seed)
     try:

@@ -43,6 +43,7 @@ from training.report import format_markdown, read_rows, row_from_solution, row_k
 from uav_spline_env.config import CostConfig, SplineConfig
 from uav_spline_env.evaluation import warm_up
 from uav_spline_env.io import load_scenario, write_text_atomic
+from uav_spline_env.planner import PlanningError
 from uav_spline_env.problem import Problem
 from uav_spline_env.scenarios import SUITES, suite
 from uav_spline_env.solution import Solution, read_solution, write_solution
@@ -130,24 +131,29 @@ def resolve_scenarios(spec: str) -> list[Scenario]:
     ScenarioError
         A file is invalid (one-line message naming the file and field).
     """
+    return [s for s, _ in _scenario_sources(spec)]
+
+
+def _scenario_sources(spec: str) -> list[tuple[Scenario, str]]:
+    """:func:`resolve_scenarios`, each with where it came from (its file, or the suite)."""
     path = Path(spec)
     if path.is_dir():
         files = sorted(path.glob("*.json"))
         if not files:
             raise InputError(f"--scenarios: no *.json scenario files in {spec}")
-        scenarios = [load_scenario(f) for f in files]
+        pairs = [(load_scenario(f), str(f)) for f in files]
     elif path.is_file():
-        scenarios = [load_scenario(path)]
+        pairs = [(load_scenario(path), str(path))]
     elif spec in SUITES:
-        scenarios = suite(spec)
+        pairs = [(s, f"suite {spec}") for s in suite(spec)]
     else:
         raise InputError(f"--scenarios: {spec!r} is not a folder, a scenario file or a suite "
                          f"({', '.join(sorted(SUITES))})")
-    names = [s.name for s in scenarios]
+    names = [s.name for s, _ in pairs]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise InputError(f"--scenarios: scenario name {dup[0]!r} is used more than once")
-    return scenarios
+    return pairs
 
 
 def resolve_methods(spec: str | None) -> list[str]:
@@ -365,7 +371,8 @@ def _figures(out: Path, problems: dict[str, Problem], tasks: list[Task]) -> None
 
 def run(args: argparse.Namespace) -> int:
     """Run the comparison (the ``compare`` subcommand); returns the exit status."""
-    scenarios = resolve_scenarios(str(args.scenarios))
+    pairs = _scenario_sources(str(args.scenarios))
+    scenarios = [s for s, _ in pairs]
     methods = resolve_methods(args.methods)
     if not methods:
         raise InputError("--methods: no method is available")
@@ -374,7 +381,12 @@ def run(args: argparse.Namespace) -> int:
     check_output(out, "--out", folder=True)
     # Plan once here: planner errors surface before anything is written, and workers never
     # replan.
-    problems = {s.name: Problem.from_scenario(s) for s in scenarios}
+    problems = {}
+    for s, source in pairs:
+        try:
+            problems[s.name] = Problem.from_scenario(s)
+        except PlanningError as exc:
+            raise PlanningError(f"{source}: {exc}") from None
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / "results.csv"
     rows = read_rows(csv_path)

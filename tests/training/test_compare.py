@@ -168,6 +168,7 @@ def test_unplannable_scenario_exits_2_naming_it_and_writes_nothing(tmp_path, cap
     assert _compare(d, tmp_path / "o") == 2
     err = capsys.readouterr().err.strip()
     assert "sealed: no collision-free path" in err and len(err.splitlines()) == 1
+    assert str(d / "sealed.json") in err  # the file, not just the scenario's name
     assert not (tmp_path / "o").exists()
 
 
