@@ -68,6 +68,7 @@ def straightforward_cost(pb: Problem, knots: np.ndarray, c: np.ndarray) -> float
         np.maximum(vel / lim.v_max_mps - 1, 0) ** 2
         + np.maximum(acc / lim.a_max_mps2 - 1, 0) ** 2
         + np.maximum(kappa / lim.kappa_max_per_m - 1, 0) ** 2
+        + np.maximum(1 - vel / lim.v_min_mps, 0) ** 2
     )
     dynamics = (viol * ds).sum() / L
     length = L / pb.raw_length_m
@@ -102,6 +103,15 @@ def main() -> None:
     ours = pb.cost(knots[0], c[0]).total[0]
     plain = straightforward_cost(pb, knots[0], c[0])
     assert abs(ours - plain) <= 1e-8 * abs(plain), (ours, plain)
+    # Also a spline that nearly stalls at its start and bends hard, so that the dynamics
+    # hinges (v_min, kappa_max) are active too.
+    odd = c[0].copy()
+    odd[1] = odd[0] + 0.01 * (odd[1] - odd[0])
+    odd[6] += [0.0, 150.0, 80.0]
+    res = pb.cost(knots[0], odd)
+    assert res.terms["dynamics"][0] > 0
+    odd_plain = straightforward_cost(pb, knots[0], odd)
+    assert abs(res.total[0] - odd_plain) <= 1e-8 * abs(odd_plain), (res.total[0], odd_plain)
 
     t_plain = _best(lambda: straightforward_cost(pb, knots[0], c[0]), 200)
     t_single = _best(lambda: pb.cost(knots[0], c[0]), 200)

@@ -26,7 +26,8 @@ __all__ = ["METRIC_SAMPLES", "Metrics", "compute_metrics"]
 #: max curvature by well under 1 % and the clearance by micrometres.
 METRIC_SAMPLES = 4097
 
-#: Sampled extremes (clearance minima, curvature maxima) refined by a local zoom.
+#: Sampled curvature maxima refined by a local zoom (the clearance refines every gap between
+#: samples that can hold a lower value: :func:`_min_clearance`).
 _REFINED_MINIMA = 8
 
 #: Relative positions of one zoom step's evaluations inside a bracket.
@@ -94,7 +95,7 @@ def compute_metrics(scenario: Scenario, spline: Spline, limits: UavLimits) -> Me
         )
         max_speed = float(sp.max() / T)
         max_accel = float(np.sqrt(np.einsum("ij,ij->i", A, A).max()) / T**2)
-    clearance = _min_clearance(scenario, spline, u, X)
+    clearance = _min_clearance(scenario, spline, u, X, V)
     inside = bool(scenario.bounds_distance(X).min() >= -1e-9)
     return Metrics(
         length_m=length,
@@ -122,30 +123,44 @@ def _refined_min(fn, u: np.ndarray, values: np.ndarray) -> float:
     """Least value of ``fn`` along ``u``: the lowest sampled local minima, zoomed in on.
 
     Each of the :data:`_REFINED_MINIMA` lowest local minima of the samples ``values`` (ends
-    included) is bracketed by its neighbours, and the brackets are narrowed sixteenfold five
-    times on 33-point grids, vectorised over the brackets (to about 5e-10 in ``u``).
+    included) is bracketed by its neighbours and zoomed in on (:func:`_zoom`).
     """
-    best = float(values.min())
     left = np.r_[np.inf, values[:-1]]
     right = np.r_[values[1:], np.inf]
     cand = np.nonzero((values <= left) & (values <= right))[0]
     cand = cand[np.argsort(values[cand], kind="stable")][:_REFINED_MINIMA]
     lo = u[np.maximum(cand - 1, 0)]
     hi = u[np.minimum(cand + 1, len(u) - 1)]
+    return _zoom(fn, lo, hi, float(values.min()))
+
+
+def _zoom(fn, lo: np.ndarray, hi: np.ndarray, best: float) -> float:
+    """The least of ``best`` and ``fn`` inside the brackets ``[lo, hi]``: each bracket narrowed
+    sixteenfold five times on 33-point grids, vectorised over the brackets (to about 5e-10
+    in ``u`` for a bracket of two metric samples)."""
     grid = _ZOOM_GRID
-    rows = np.arange(len(cand))
+    rows = np.arange(len(lo))
     for _ in range(5):
         t = lo[:, None] + (hi - lo)[:, None] * grid
         vals = fn(t.ravel()).reshape(t.shape)
-        best = min(best, float(vals.min()))
+        best = min(best, float(vals.min(initial=np.inf)))
         step = (hi - lo) * (1.0 / (len(grid) - 1))
-        centre = t[rows, vals.argmin(axis=1)]
+        centre = t[rows, vals.argmin(axis=1)] if len(lo) else lo
         lo, hi = np.maximum(centre - step, lo), np.minimum(centre + step, hi)
     return best
 
 
-def _min_clearance(scenario: Scenario, spline: Spline, u: np.ndarray, X: np.ndarray) -> float:
-    """Least clearance along the curve: dense samples, then the lowest minima refined.
+def _min_clearance(
+    scenario: Scenario, spline: Spline, u: np.ndarray, X: np.ndarray, V: np.ndarray
+) -> float:
+    """Least clearance along the curve: dense samples, then every gap between two samples
+    that can hold a lower value zoomed in on.
+
+    The signed distance is 1-Lipschitz, so between samples ``i`` and ``i + 1``, an arc of
+    length at most ``l``, it stays above ``(d_i + d_{i+1} - l) / 2``. Every gap whose bound is
+    below the least sample is refined, however many there are: a dip between two samples
+    cannot be passed over because other obstacles come closer at the samples. ``l`` is taken
+    as 1.1 times the larger of the chord and the parametric speed times the gap in ``u``.
 
     Samples and zoom are measured with the narrowest of the scenario's clearance bands
     (exact within :data:`_BAND_REACHES_M` beyond the buffer) that reaches the curve, or
@@ -153,16 +168,24 @@ def _min_clearance(scenario: Scenario, spline: Spline, u: np.ndarray, X: np.ndar
     """
     if len(scenario.obstacles) == 0:
         return float("inf")
+    cap = np.inf
     for reach in _BAND_REACHES_M:
         band = scenario.clearance_band(scenario.buffer + reach)
         d = band.distance(X)
-        # A band is exact below its reach, and the zoom only looks near sampled minima, so it
-        # serves the refinement too once the curve comes within its reach.
+        # A band is exact below its reach and returns at least the reach beyond it, so it
+        # serves the refinement once the curve comes within its reach.
         if d.min() < band.reach:
-            measure = band.distance
+            measure, cap = band.distance, band.reach
             break
     else:
         measure = scenario.signed_distance
         d = measure(X)
+    best = float(d.min())
+    chord = np.sqrt(np.einsum("ij,ij->i", np.diff(X, axis=0), np.diff(X, axis=0)))
+    speed = np.sqrt(np.einsum("ij,ij->i", V, V))
+    arc = 1.1 * np.maximum(chord, np.diff(u) * np.maximum(speed[:-1], speed[1:]))
+    dc = np.minimum(d, cap)  # beyond the band's reach only ``reach`` is known to hold
+    gaps = np.nonzero(0.5 * (dc[:-1] + dc[1:] - arc) < best)[0]
     knots, c, k = spline.knots, spline.control_points, spline.degree
-    return _refined_min(lambda t: measure(evaluate_batch(knots, c, t, k, 0)[0]), u, d)
+    return _zoom(lambda t: measure(evaluate_batch(knots, c, t, k, 0)[0]), u[gaps], u[gaps + 1],
+                 best)

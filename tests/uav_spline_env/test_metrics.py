@@ -79,3 +79,24 @@ def test_collision_with_an_obstacle_outside_the_airspace_is_reported():
     exact = scenario.signed_distance(spline(np.linspace(0, 1, 20001))).min()
     assert not m.collision_free and not m.inside_bounds
     assert m.min_clearance_m == pytest.approx(exact, abs=1e-2)
+
+
+def test_a_dip_between_samples_is_found_behind_many_closer_samples():
+    # A 28 km straight track past nine thin towers: eight at 5.2 m sit on metric samples,
+    # the ninth at 4.5 m (inside the 5 m buffer) halfway between two samples, where its
+    # sampled clearance (5.5 m) is not among the lowest few. It must still be found.
+    from uav_spline_env.bspline import Spline
+    from uav_spline_env.config import UavLimits
+    from uav_spline_env.world import Cylinder, Scenario
+
+    length, h = 28_000.0, 28_000.0 / (METRIC_SAMPLES - 1)
+    towers = [Cylinder((round((1000 + 3000 * k) / h) * h, 106.2), 1.0, (0.0, 100.0))
+              for k in range(8)]
+    towers.append(Cylinder(((round(26050 / h) + 0.5) * h, 105.5), 1.0, (0.0, 100.0)))
+    scenario = Scenario("towers", ((0, length), (0, 200), (0, 100)), (0, 100, 50),
+                        (length, 100, 50), 5.0, tuple(towers))
+    # Degree 1, two control points: uniform in arc length, so the samples fall where planned.
+    line = Spline(np.array([0.0, 0.0, 1.0, 1.0]), np.array([[0, 100, 50], [length, 100, 50]]), 1)
+    m = compute_metrics(scenario, line, UavLimits())
+    assert m.min_clearance_m == pytest.approx(4.5, abs=1e-6)
+    assert not m.collision_free
