@@ -97,6 +97,10 @@ def fitpack_knots(problem: Problem, smoothing_m: float | None = None) -> np.ndar
         logger.debug("FITPACK: %s", str(w.message).splitlines()[0])
     interior = np.asarray(spl.t[k + 1 : len(spl.t) - k - 1], dtype=float)
     interior = interior[(interior > 0) & (interior < 1)]
+    q = problem.n_interior
+    if len(interior) > q:
+        # FITPACK places at least one knot once the fit misses s; keep q, evenly picked.
+        interior = interior[np.round(np.linspace(0, len(interior) - 1, q)).astype(int)]
     return problem.repair(interior)
 
 

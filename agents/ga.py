@@ -123,8 +123,9 @@ class GAConfig:
     def __post_init__(self) -> None:
         if self.population < 2:
             raise ValueError(f"GAConfig.population must be >= 2, got {self.population}")
-        if not 0 <= self.elite < self.population:
-            raise ValueError(f"GAConfig.elite must be in [0, population), got {self.elite}")
+        if not 1 <= self.elite < self.population:
+            # At least one: the best individual must survive, so the best J never increases.
+            raise ValueError(f"GAConfig.elite must be in [1, population), got {self.elite}")
         if self.tournament < 1 or self.generations < 1:
             raise ValueError("GAConfig.tournament and GAConfig.generations must be >= 1")
 
@@ -150,7 +151,8 @@ class GAResult:
     generations : int
         Generations run, the initial population included.
     reason : str
-        Why it stopped: ``"generations"``, ``"stalled"`` or ``"converged"``.
+        Why it stopped: ``"generations"``, ``"stalled"``, ``"converged"``, or ``"nothing to
+        search"`` (no interior knots).
     """
 
     best: np.ndarray
@@ -324,11 +326,18 @@ def run_ga(
     """
     cfg = config or GAConfig()
     rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    score = fitness or waypoint_fitness(problem)
+    if problem.n_interior == 0:
+        # No interior knot (n_control = degree + 1): the one knot vector is the answer.
+        pop = np.zeros((1, 0))
+        costs, _ = score(pop)
+        return GAResult(best=pop[0], best_cost=float(costs[0]), population=pop, costs=costs,
+                        history=(float(costs[0]),), evaluations=1, generations=1,
+                        reason="nothing to search")
     if initial is None:
         pop = initial_population(problem, cfg.population, cfg.init_scale, rng)
     else:
         pop = problem.repair(np.asarray(initial, dtype=float))
-    score = fitness or waypoint_fitness(problem)
     costs, feasible = score(pop)
     evaluations = len(pop)
     order = np.argsort(costs, kind="stable")
@@ -420,7 +429,8 @@ def distinct_best(population: np.ndarray, costs: np.ndarray, k: int, min_dist: f
             break
         if not np.isfinite(costs[i]):
             continue
-        if all(np.abs(population[i] - population[j]).max() > min_dist for j in picked):
+        if all(np.abs(population[i] - population[j]).max(initial=0.0) > min_dist
+               for j in picked):
             picked.append(int(i))
     return np.array(picked, dtype=int)
 
@@ -496,7 +506,7 @@ class GARefineSolver:
         starts = [res.population[i] for i in picks]
         if self.include_chord:
             chord = problem.chord_knots()
-            if all(np.abs(chord - x).max() > 0.5 * problem.min_gap for x in starts):
+            if all(np.abs(chord - x).max(initial=0.0) > 0.5 * problem.min_gap for x in starts):
                 starts.append(chord)
         results = [refine(problem, problem.spline_from_knots(x), self.refine) for x in starts]
         evaluations = res.evaluations + len(starts) + sum(r.evaluations for r in results)

@@ -72,6 +72,11 @@ class CMAESSolver:
         t0 = time.perf_counter()
         x0 = problem.chord_knots()
         q = len(x0)
+        if q == 0:  # no interior knot: nothing to search (and CMA-ES needs a dimension)
+            j = float(_score(problem, x0[None])[0])
+            spline = problem.spline_from_knots(x0)
+            return make_solution(problem, self.name, spline, time.perf_counter() - t0, 1, seed,
+                                 [j])
         spacing = local_spacing(x0)
         stds = spacing / spacing.mean()
         # cma seeds numpy's global generator; 0 would mean "from the clock".
@@ -136,7 +141,7 @@ class RandomSearchSolver:
         best_j = float(_score(problem, base[None])[0])
         used = 1
         history = [best_j]
-        while used < self.evaluations:
+        while used < self.evaluations and len(base):  # no interior knot: nothing to search
             m = min(self.batch, self.evaluations - used)
             s = rng.uniform(0.05, 1.0, size=(m, 1)) * self.max_scale
             xs = problem.repair(base + rng.standard_normal((m, len(base))) * s * spacing)

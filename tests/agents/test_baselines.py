@@ -52,3 +52,22 @@ def test_fitpack_on_a_track_of_fewer_points_than_its_degree_needs():
     sol = make_solver("fitpack").solve(problem)
     np.testing.assert_allclose(sol.spline(np.array([0.0, 1.0])), [[10, 10, 20], [60, 10, 20]])
     assert sol.evaluation.metrics.collision_free
+
+
+@pytest.mark.parametrize(
+    "method", ["uniform", "chord", "fitpack", "chord+refine", "ga", "ga+refine", "cmaes", "random"]
+)
+def test_the_smallest_spline_has_no_interior_knot_to_search(method):
+    # n_control = degree + 1: one knot vector only. Searches score it and stop; none crashes
+    # or returns a spline of another size.
+    from uav_spline_env.config import SplineConfig
+
+    if method == "cmaes":
+        pytest.importorskip("cma")
+    problem = Problem.from_scenario(suite("paper5")[0], spline=SplineConfig(n_control=4))
+    sol = make_solver(method).solve(problem, seed=0)
+    assert sol.spline.control_points.shape[0] >= 4 and np.isfinite(sol.evaluation.total)
+    if method not in ("chord+refine", "ga+refine"):  # refinement may escalate
+        assert sol.spline.control_points.shape == (4, 3) and len(sol.spline.knots) == 8
+    if method in ("ga", "cmaes", "random"):
+        assert sol.evaluations == 1

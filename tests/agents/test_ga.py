@@ -112,3 +112,12 @@ def test_ga_solver_returns_an_honest_solution(problem):
     assert sol.evaluation.total == pytest.approx(sol.history[-1], rel=1e-9)
     np.testing.assert_allclose(sol.spline.control_points[[0, -1]],
                                [problem.scenario.start, problem.scenario.goal])
+
+
+@pytest.mark.parametrize("kwargs", [{"elite": 0}, {"elite": 16}, {"population": 1},
+                                    {"tournament": 0}, {"generations": 0}])
+def test_config_refuses_settings_that_lose_the_best(kwargs):
+    # Without an elite the best individual can be lost, and the result be worse than its
+    # reported history.
+    with pytest.raises(ValueError):
+        GAConfig(**{"population": 16, **kwargs})
