@@ -93,7 +93,8 @@ class PlannerConfig:
         Grid pitch, m (default 20).
     min_resolution_m : float
         Finest pitch tried when no path exists at ``resolution_m`` (halving each time), m
-        (default 5).
+        (default 5). An airspace too large for ``max_cells`` at ``resolution_m`` starts from
+        the first doubling of it that fits.
     margin_m : float
         A cell is free when its centre clearance is ``>= buffer + margin_m``, m (default 0.5).
     edge_check_m : float
@@ -790,8 +791,22 @@ def _check_endpoint(scenario: Scenario, label: str, point: np.ndarray) -> float:
     return clearance
 
 
-def _resolutions(config: PlannerConfig) -> list[float]:
-    out = [config.resolution_m]
+def _n_cells(scenario: Scenario, pitch: float) -> int:
+    return math.prod(len(_axis_centres(lo, hi, pitch)) + 2 for lo, hi in scenario.bounds_array)
+
+
+def _resolutions(config: PlannerConfig, scenario: Scenario) -> list[float]:
+    """Pitches to try: ``resolution_m``, doubled until the grid fits ``max_cells`` (a large
+    airspace), then halved down to ``min_resolution_m``."""
+    first = config.resolution_m
+    extent = float(np.ptp(scenario.bounds_array, axis=1).max())
+    while _n_cells(scenario, first) > config.max_cells and first < extent:
+        first *= 2.0
+    if first > config.resolution_m:
+        logger.warning("%s: the airspace needs more than max_cells=%d cells at %g m; "
+                       "planning from %g m", scenario.name, config.max_cells,
+                       config.resolution_m, first)
+    out = [first]
     while out[-1] / 2.0 >= config.min_resolution_m - 1e-9:
         out.append(out[-1] / 2.0)
     return out
@@ -833,12 +848,10 @@ def _plan_uncached(scenario: Scenario, config: PlannerConfig) -> np.ndarray:
     c_start = _check_endpoint(scenario, "start", start)
     c_goal = _check_endpoint(scenario, "goal", goal)
     tried = []
-    for pitch in _resolutions(config):
-        n_cells = math.prod(
-            len(_axis_centres(lo, hi, pitch)) + 2 for lo, hi in scenario.bounds_array
-        )
+    for pitch in _resolutions(config, scenario):
+        n_cells = _n_cells(scenario, pitch)
         if n_cells > config.max_cells:
-            logger.warning("skipping resolution %g m: %d cells > max_cells", pitch, n_cells)
+            logger.info("skipping resolution %g m: %d cells > max_cells", pitch, n_cells)
             continue
         tried.append(pitch)
         cells = _plan_at(scenario, config, pitch, start, goal, c_start, c_goal)
@@ -861,11 +874,7 @@ def _plan_uncached(scenario: Scenario, config: PlannerConfig) -> np.ndarray:
         )
         return result
     if not tried:
-        raise PlanningError(
-            f"{scenario.name}: no resolution between {config.resolution_m:g} m and "
-            f"{config.min_resolution_m:g} m "
-            f"fits max_cells={config.max_cells}"
-        )
+        raise PlanningError(f"{scenario.name}: no grid fits max_cells={config.max_cells}")
     raise PlanningError(
         f"{scenario.name}: no collision-free path from start to goal at resolution "
         f"{tried[0]:g} m "

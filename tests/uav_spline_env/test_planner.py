@@ -404,3 +404,19 @@ def test_builtin_scenarios_come_with_packaged_plans(tmp_path, monkeypatch):
         wp = planner.raw_waypoints(sc)
         np.testing.assert_array_equal(wp[0], sc.start)
         np.testing.assert_array_equal(wp[-1], sc.goal)
+
+
+def test_an_airspace_too_large_for_the_grid_is_planned_coarser(caplog):
+    # At 20 m the airspace needs more cells than allowed: the planner starts from 40 m
+    # rather than refusing (a 20 km mission at the default max_cells is the real case).
+    from uav_spline_env.scenarios import wall_gap
+
+    scenario = wall_gap()
+    config = PlannerConfig(max_cells=60_000, use_cache=False)
+    with caplog.at_level("WARNING", logger="uav_spline_env.planner"):
+        path = plan_path(scenario, config)
+    assert "planning from 40 m" in caplog.text
+    np.testing.assert_allclose(path[[0, -1]], [scenario.start, scenario.goal])
+    assert scenario.signed_distance(path).min() >= scenario.buffer
+    with pytest.raises(PlanningError, match="no grid fits"):
+        plan_path(scenario, PlannerConfig(max_cells=8, use_cache=False))
