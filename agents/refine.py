@@ -29,6 +29,7 @@ the one returned is
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
 from collections.abc import Iterator
@@ -36,6 +37,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import Bounds, minimize
+from threadpoolctl import ThreadpoolController
 
 from agents.solver import make_solution
 from uav_spline_env.bspline import Spline
@@ -163,6 +165,12 @@ def _in_box(problem: Problem, c: np.ndarray) -> bool:
     return bool(np.all((c >= lo) & (c <= hi)))
 
 
+@functools.cache
+def _blas() -> ThreadpoolController:
+    """The process's thread pools, inspected once (limiting through it costs ~20 us)."""
+    return ThreadpoolController()
+
+
 def _minimize(
     problem: Problem,
     knots: np.ndarray,
@@ -198,8 +206,11 @@ def _minimize(
         lo, hi = problem.scenario.bounds_array.T
         bounds = Bounds(((lo - base[free]) / scale).ravel(), ((hi - base[free]) / scale).ravel())
         x0 = np.clip(x0, bounds.lb, bounds.ub)
-    res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=bounds,
-                   options={"maxiter": max_iter, "ftol": cfg.ftol, "gtol": 1e-9})
+    # One BLAS thread: L-BFGS-B's tiny matrices gain nothing from more, and on a loaded
+    # machine threaded BLAS made it up to 30x slower (the CLI limits it too; API callers).
+    with _blas().limit(limits=1, user_api="blas"):
+        res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=bounds,
+                       options={"maxiter": max_iter, "ftol": cfg.ftol, "gtol": 1e-9})
     out = base.copy()
     out[free] += scale * res.x.reshape(-1, 3)
     return out, count
