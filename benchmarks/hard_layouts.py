@@ -1,6 +1,6 @@
 """Safety on hard layouts the solvers never saw, checked from the solution files.
 
-Writes 14 scenario files of kinds outside the paper-like bank — wall slaloms with 22-30 m gaps,
+Writes 14 scenario files of kinds outside the paper-like bank — wall slaloms with 20-30 m gaps,
 walls with windows, a wall to fly over and one to fly under, a grid of boxes, a forest of thin
 poles, a small airspace with a descent, a 5 km corridor slalom and an empty airspace — runs
 ``uav-spline compare`` on them, then re-checks every solution file independently of the
