@@ -247,12 +247,17 @@ def test_interrupted_sweep_stops_at_once_and_resumes(tmp_path):
            "--out", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
-    deadline = time.monotonic() + 120
-    while not list(out.glob("solutions/*.json")) and time.monotonic() < deadline:
+    t0 = time.monotonic()
+    while not list(out.glob("solutions/*.json")) and time.monotonic() < t0 + 120:
         time.sleep(0.05)
+    seen, t1 = len(list(out.glob("solutions/*.json"))), time.monotonic()
     os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C in a terminal: the whole process group
-    _, err = proc.communicate(timeout=30)
-    assert proc.returncode == 130, err
+    stdout, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, (
+        f"first solution after {t1 - t0:.2f} s ({seen} seen), exit after "
+        f"{time.monotonic() - t1:.2f} s with {len(list(out.glob('solutions/*.json')))}; "
+        f"stderr {err!r}; stdout {stdout[-400:]!r}"
+    )
     assert err.strip().splitlines()[-1] == "uav-spline compare: interrupted"
     assert "Traceback" not in err
     done = {p.name for p in out.glob("solutions/*.json")}
