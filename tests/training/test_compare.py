@@ -245,8 +245,11 @@ def test_interrupted_sweep_stops_at_once_and_resumes(tmp_path):
     cmd = [sys.executable, "-m", "training.cli", "compare", "--scenarios", "default",
            "--methods", "chord,ga", "--workers", "2", "--no-figures",
            "--out", str(out)]
+    # Default SIGINT in the child: a test run started in the background by a shell without
+    # job control inherits SIGINT ignored (and Python then installs no handler), as nohup does.
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     t0 = time.monotonic()
     while not list(out.glob("solutions/*.json")) and time.monotonic() < t0 + 120:
         time.sleep(0.05)
