@@ -7,7 +7,7 @@ Usage::
 One scenario (``paper_like(1000, n_obstacles=30)``, 14 control points) is pinned, so every
 env and the reference step work on the same problem with the same random actions in [-1, 1].
 Timings are the minimum over ``--repeats`` runs (the machine is shared and noisy); env and
-reference runs alternate so they see the same conditions.
+reference runs are interleaved (every setup, each repeat) so they see the same conditions.
 
 The *straightforward step* is what one would write without the core library: move the knots
 as ``UavSpline-v0``'s ``"knots"`` mode does, fit with ``scipy.interpolate.make_lsq_spline``
@@ -143,7 +143,6 @@ def main() -> None:
         rel = max(rel, abs(ref.cost(s.knots, s.control_points) - info["J"]) / info["J"])
     print(f"reference J vs problem.cost on 20 env splines: max rel diff {rel:.2e}")
 
-    rows: list[tuple[str, float]] = []
     ref_s = []
     env_specs = {
         "UavSpline-v0 knots (info_metrics=final)": dict(info_metrics="final"),
@@ -157,25 +156,18 @@ def main() -> None:
         for k, kw in env_specs.items()
     }
     cp_acts = rng.uniform(-1, 1, (args.steps, 3 * (p.n_control - 2))).astype(np.float32)
-    times: dict[str, list[float]] = {k: [] for k in envs}
-    for _ in range(args.repeats):  # alternate, so both see the same machine load
-        ref_s.append(reference_time(ref, acts))
-        for k, e in envs.items():
-            times[k].append(rollout_time(e, cp_acts if "control_points" in k else acts))
-    ref_rate = args.steps / min(ref_s)
-    for k in envs:
-        rows.append((k, args.steps / min(times[k])))
-
+    # Every measured setup: (seconds for one run, env steps in it).
+    runners: dict[str, tuple] = {
+        k: (lambda e=e, a=(cp_acts if "control_points" in k else acts): rollout_time(e, a),
+            args.steps)
+        for k, e in envs.items()
+    }
     place_acts = rng.uniform(-1, 1, (args.steps, q + 1)).astype(np.float32)
     for kw in ("final", "never"):
         e = gym.make("uav_spline_env:UavSplinePlace-v0", scenarios=[sc], info_metrics=kw)
         n = args.steps if kw == "never" else max(args.steps // 20, 20)
-        rows.append(
-            (
-                f"UavSplinePlace-v0 (info_metrics={kw}, reset incl.)",
-                n / _best(lambda e=e, n=n: rollout_time(e, place_acts[:n]), args.repeats),
-            )
-        )
+        runners[f"UavSplinePlace-v0 (info_metrics={kw}, reset incl.)"] = (
+            lambda e=e, n=n: rollout_time(e, place_acts[:n]), n)
 
     from uav_spline_env.envs.vector import UavSplineVectorEnv
 
@@ -190,7 +182,15 @@ def main() -> None:
                 venv.step(a)
             return time.perf_counter() - t0
 
-        rows.append((f"vector UavSpline-v0 N={N} (knots)", 50 * N / _best(vec_run, args.repeats)))
+        runners[f"vector UavSpline-v0 N={N} (knots)"] = (vec_run, 50 * N)
+
+    times: dict[str, list[float]] = {k: [] for k in runners}
+    for _ in range(args.repeats):  # interleaved, so every setup sees the reference's load
+        ref_s.append(reference_time(ref, acts))
+        for k, (run, _) in runners.items():
+            times[k].append(run())
+    ref_rate = args.steps / min(ref_s)
+    rows = [(k, n / min(times[k])) for k, (_, n) in runners.items()]
 
     bank = gym.make("uav_spline_env:UavSpline-v0", bank_size=8).unwrapped
     for i in range(8):
