@@ -28,6 +28,7 @@ trained by ``uav-spline train`` (see the README).
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 import pickle
 import time
@@ -107,6 +108,8 @@ class KnotPolicy:
         The actor as numpy layers (:func:`numpy_actor`); None infers with torch.
     algo : str
         ``"ppo"`` (a Gaussian over actions) or ``"sac"`` (a tanh-squashed Gaussian).
+    fingerprint : str
+        Digest of the files loaded (model, statistics, config).
     """
 
     model: Any
@@ -122,6 +125,7 @@ class KnotPolicy:
     env_kwargs: dict = field(default_factory=dict)
     actor: tuple | None = None
     algo: str = "ppo"
+    fingerprint: str = ""
 
     def action_distribution(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mean and standard deviation of the policy's Gaussian at one raw observation.
@@ -307,8 +311,13 @@ def _load_policy(path: Path) -> KnotPolicy:
             "(the observation changed since it was trained): retrain it"
         )
     actor = numpy_actor(model.policy) if algo == "ppo" else None
+    digest = hashlib.sha256()
+    for f in (zip_path, cfg_path, stats):
+        if f.exists():
+            digest.update(f.read_bytes())
     return KnotPolicy(model, np.asarray(mean, float), np.asarray(var, float), clip_obs, eps,
-                      n_control, n_bins, alpha, folder, env_id, env_kwargs, actor, algo)
+                      n_control, n_bins, alpha, folder, env_id, env_kwargs, actor, algo,
+                      digest.hexdigest()[:16])
 
 
 @dataclass(frozen=True)
@@ -341,6 +350,11 @@ class PPOSolver:
     def n_control(self) -> int:
         """Control points the policy places knots for (problems must have as many)."""
         return self.policy.n_control
+
+    @property
+    def fingerprint(self) -> str:
+        """Digest of the policy's files (see :class:`agents.solver.Solver`)."""
+        return self.policy.fingerprint
 
     def best_knots(self, problem: Problem, rng: np.random.Generator) -> tuple[np.ndarray, int]:
         """The lowest-J of the policy's ``samples`` knot vectors, and how many were scored."""
@@ -387,6 +401,11 @@ class PPORefineSolver:
         """Control points the policy places knots for (problems must have as many)."""
         return self.placer.n_control
 
+    @property
+    def fingerprint(self) -> str:
+        """Digest of the policy's files (see :class:`agents.solver.Solver`)."""
+        return self.placer.fingerprint
+
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
         knots, scored = self.placer.best_knots(problem, np.random.default_rng(seed))
@@ -432,6 +451,11 @@ class PPOGASolver:
         """Control points the policy places knots for (problems must have as many)."""
         return self.placer.n_control
 
+    @property
+    def fingerprint(self) -> str:
+        """Digest of the policy's files (see :class:`agents.solver.Solver`)."""
+        return self.placer.fingerprint
+
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
         rng = np.random.default_rng(seed)
@@ -473,6 +497,11 @@ class PPORefineEnvSolver:
     def n_control(self) -> int:
         """Control points the policy moves (problems must have as many)."""
         return self.policy.n_control
+
+    @property
+    def fingerprint(self) -> str:
+        """Digest of the policy's files (see :class:`agents.solver.Solver`)."""
+        return self.policy.fingerprint
 
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()

@@ -14,7 +14,12 @@ __all__ = ["Solver", "make_solution"]
 
 
 class Solver(Protocol):
-    """Anything that turns a problem into a solution."""
+    """Anything that turns a problem into a solution.
+
+    A solver whose result also depends on files it loads (a trained policy) says so with a
+    ``fingerprint`` string attribute, a digest of their content; its ``repr`` covers the rest
+    of its configuration. ``uav-spline compare`` reuses a run only while both match.
+    """
 
     name: str
 

@@ -4,6 +4,7 @@ handed to a resumed run."""
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -14,6 +15,7 @@ from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
 __all__ = [
     "Checkpoints",
     "CycleBank",
+    "evaluation_episodes",
     "prune_replay_buffers",
     "replay_buffer_path",
     "restore_evaluations",
@@ -64,16 +66,33 @@ class Checkpoints(CheckpointCallback):
         return result
 
 
+def _history(path: Path) -> dict[str, np.ndarray] | None:
+    """``timesteps``, ``results`` and ``ep_lengths`` of an ``evaluations.npz``, or None when
+    it is missing or unreadable (an interrupted save)."""
+    try:
+        with np.load(path) as data:
+            return {k: data[k] for k in ("timesteps", "results", "ep_lengths")}
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
+        return None
+
+
+def evaluation_episodes(path: Path) -> int | None:
+    """Episodes per evaluation in a run's ``evaluations.npz`` (None without a history)."""
+    history = _history(path)
+    return None if history is None or history["results"].ndim != 2 else history["results"].shape[1]
+
+
 def restore_evaluations(callback: EvalCallback, path: Path, upto: int) -> None:
     """Give a resumed run's ``EvalCallback`` the history (up to ``upto`` steps) and best mean
     reward of the run it continues, so ``evaluations.npz`` grows and ``best/`` keeps the best
-    model rather than the first one evaluated after the resume."""
-    if not path.exists():
+    model rather than the first one evaluated after the resume. A missing or damaged history
+    starts afresh; the caller checks that the episodes per evaluation are the same."""
+    data = _history(path)
+    if data is None:
         return
-    with np.load(path) as data:
-        keep = data["timesteps"] <= upto
-        callback.evaluations_timesteps = [int(t) for t in data["timesteps"][keep]]
-        callback.evaluations_results = [list(r) for r in data["results"][keep]]
-        callback.evaluations_length = [list(r) for r in data["ep_lengths"][keep]]
+    keep = data["timesteps"] <= upto
+    callback.evaluations_timesteps = [int(t) for t in data["timesteps"][keep]]
+    callback.evaluations_results = [list(r) for r in data["results"][keep]]
+    callback.evaluations_length = [list(r) for r in data["ep_lengths"][keep]]
     if callback.evaluations_results:
         callback.best_mean_reward = max(float(np.mean(r)) for r in callback.evaluations_results)

@@ -86,10 +86,12 @@ class Task:
 
 def inputs_digest(scenario: Scenario, waypoints: np.ndarray, method: str, seed: int) -> str:
     """Digest of everything a run's result depends on but the code: the scenario, its raw
-    track, the spline and cost settings, the solver's configuration and the seed."""
+    track, the spline and cost settings, the solver's configuration (and the files it loads,
+    such as a trained policy) and the seed."""
+    solver = make_solver(method)
     h = hashlib.sha256()
-    for part in (repr(scenario), repr(SplineConfig()), repr(CostConfig()),
-                 repr(make_solver(method)), str(seed)):
+    for part in (repr(scenario), repr(SplineConfig()), repr(CostConfig()), repr(solver),
+                 getattr(solver, "fingerprint", ""), str(seed)):
         h.update(part.encode())
         h.update(b"\0")
     h.update(np.ascontiguousarray(waypoints, dtype=float).tobytes())

@@ -207,7 +207,12 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     from stable_baselines3.common.callbacks import CallbackList, EvalCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from training.callbacks import Checkpoints, replay_buffer_path, restore_evaluations
+    from training.callbacks import (
+        Checkpoints,
+        evaluation_episodes,
+        replay_buffer_path,
+        restore_evaluations,
+    )
 
     algo_cls = _algo_class(cfg.algo)
     hp = load_hyperparams(cfg.algo, cfg.env_id, cfg.hyperparams)
@@ -225,6 +230,12 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     if previous is not None and not previous[1].exists():
         raise InputError(f"--resume: {previous[0]} has no normalisation statistics beside it "
                          f"({previous[1].name})")
+    if previous is not None:
+        episodes = evaluation_episodes(out / "eval" / "evaluations.npz")
+        if episodes is not None and episodes != cfg.eval_episodes:
+            # The evaluation bank is --eval-episodes scenarios: another size, another bank.
+            raise InputError(f"--eval-episodes: {out} was evaluated on {episodes} episodes; "
+                             f"resume it with --eval-episodes {episodes}")
     if not resume and ((out / "model.zip").exists() or latest_checkpoint(out) is not None):
         # A fresh run would mix its checkpoints with the old run's, and --resume pick theirs.
         raise InputError(f"--out: {out} already holds a training run; pass --resume to "

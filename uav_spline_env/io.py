@@ -30,6 +30,7 @@ Only the first problem found is reported.
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import math
@@ -387,6 +388,22 @@ def _dumps(d: dict) -> str:
     return "{\n" + ",\n".join(lines) + "\n}\n"
 
 
+@functools.cache
+def _umask() -> int:
+    """The process's umask, read once: setting it to read it back changes it for a moment in
+    every thread, so files another thread creates then would get no umask."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except OSError:
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def write_text_atomic(path: str | os.PathLike, text: str) -> None:
     """Write ``text`` to ``path`` so that ``path`` never holds a partial file.
 
@@ -403,9 +420,7 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
             fh.write(text)
             fh.flush()
             os.fsync(fh.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -194,3 +194,16 @@ def test_policy_loads_by_relative_path_from_anywhere(tmp_path, monkeypatch):
     assert here.path == folder.resolve()
     monkeypatch.chdir(folder)
     assert load_policy(".") is here  # one cache entry per folder, whatever the spelling
+
+
+def test_policy_fingerprint_follows_its_files(tmp_path):
+    # compare's reuse digest includes it: retrained weights in a folder mean new runs.
+    import json
+
+    a, b = _policy_copy(tmp_path, "a"), _policy_copy(tmp_path, "b")
+    cfg = json.loads((b / "config.json").read_text())
+    cfg["note"] = "retrained"
+    (b / "config.json").write_text(json.dumps(cfg))
+    same, other = PPOSolver(model_dir=str(a)), PPOSolver(model_dir=str(b))
+    assert same.fingerprint == PPOSolver().fingerprint
+    assert other.fingerprint != same.fingerprint and repr(other) != repr(same)

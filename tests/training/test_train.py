@@ -65,6 +65,12 @@ def test_tiny_train_then_resume_continues(tmp_path: Path):
 
     # A fresh run into the same folder is refused: it would mix with this run's checkpoints.
     assert main([*common, "--timesteps", "512"]) == 2
+    # So is a resume that would evaluate on another bank (its history would not compare).
+    other = [a if a != "2" else "3" for a in common]  # --eval-episodes 3
+    assert main([*other, "--timesteps", "1280", "--resume"]) == 2
+    # A damaged history (a save cut short) is started afresh, not a crash.
+    (out / "eval" / "evaluations.npz").write_bytes(b"PK\x03\x04 cut short")
+    assert main([*common, "--timesteps", "1280", "--resume"]) == 0
 
 
 def test_short_run_resumes_from_its_final_model(tmp_path: Path):
