@@ -420,6 +420,10 @@ def chord_knots(params: np.ndarray, n_control: int, degree: int = 3) -> np.ndarr
     return repair_knots(knots, min_knot_gap(q, 0.01))
 
 
+def _writable(a) -> bool:
+    return isinstance(a, np.ndarray) and a.flags.writeable
+
+
 def fit_control_points(
     knots: np.ndarray,
     params: np.ndarray,
@@ -454,8 +458,10 @@ def fit_control_points(
     knots = np.asarray(knots, dtype=float)
     single = knots.ndim == 1
     t = np.ascontiguousarray(knots[None] if single else knots)
-    u = np.ascontiguousarray(params, dtype=float)
-    y = np.ascontiguousarray(points, dtype=float)
+    # Writable, always: numba compiles read-only arrays (a Problem's) as another signature,
+    # which a warm-up of one kind would leave to compile inside a timed solve.
+    u = np.array(params, dtype=float, order="C", copy=None if _writable(params) else True)
+    y = np.array(points, dtype=float, order="C", copy=None if _writable(points) else True)
     if y.shape != (len(u), 3):
         raise ValueError(f"points must be (W, 3) with W = len(params), got {y.shape}")
     P, n = len(t), t.shape[1] - degree - 1

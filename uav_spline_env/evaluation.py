@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from uav_spline_env.bspline import Spline
-from uav_spline_env.cost import TERMS, cost
+from uav_spline_env.cost import TERMS, cost, cost_and_gradient, gradient_bases
 from uav_spline_env.metrics import Metrics, compute_metrics
 from uav_spline_env.problem import Problem
 from uav_spline_env.world import Box, Cylinder, Scenario
@@ -69,5 +69,8 @@ def warm_up() -> None:
     _, c = problem.cost_of_knots(problem.chord_knots())  # batched fit and cost
     spline = Spline(problem.full_knots(problem.chord_knots()), c[0], problem.degree)
     problem.band.distance_and_gradient(problem.waypoints)
+    # The refinement's exact gradient (its own compiled integrals).
+    cost_and_gradient(problem, spline.knots, spline.control_points,
+                      gradient_bases(problem, spline.knots, problem.degree))
     evaluate(problem, spline)  # single-spline cost, dense metrics
     evaluate(problem, problem.polyline())  # the degree-1 paths
