@@ -49,7 +49,8 @@ from agents.refine import (
 )
 from agents.registry import SolverUnavailable
 from agents.solver import make_solution
-from uav_spline_env.envs.scenario_source import prepare_problem
+from uav_spline_env.config import SplineConfig
+from uav_spline_env.envs.scenario_source import N_BINS, prepare_problem
 from uav_spline_env.envs.uav_spline import UavSplineEnv
 from uav_spline_env.envs.uav_spline_place import (
     DEFAULT_ALPHA,
@@ -297,8 +298,9 @@ def _load_policy(path: Path) -> KnotPolicy:
         )
     env_id = str(cfg.get("env_id", "UavSplinePlace-v0"))
     env_kwargs = dict(hyperparams.get("env_kwargs", {}) or {})
-    n_control = int(env_kwargs.get("n_control", 14))
-    n_bins = int(env_kwargs.get("n_bins", 16))
+    # The envs' defaults where the training kwargs left them out.
+    n_control = int(env_kwargs.get("n_control", SplineConfig().n_control))
+    n_bins = int(env_kwargs.get("n_bins", N_BINS))
     alpha = float(env_kwargs.get("alpha", DEFAULT_ALPHA))
     # Just the spaces: without its scenario source (a relative path, or a large bank).
     spaces_kwargs = {k: v for k, v in env_kwargs.items() if k not in ("scenarios", "bank_size")}

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
+from training.arguments import n_control_int, seed_int
 from training.errors import InputError, check_output
 
 __all__ = ["main"]
@@ -92,39 +93,6 @@ def _scenario(args: argparse.Namespace) -> int:
     return 0
 
 
-def _int_at_least(text: str, low: int, what: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < low:
-        raise argparse.ArgumentTypeError(f"must be {what}, got {value}")
-    return value
-
-
-def positive_int(text: str) -> int:
-    """argparse type: a positive integer."""
-    return _int_at_least(text, 1, "positive")
-
-
-def seed_int(text: str) -> int:
-    """argparse type: a random seed (an integer >= 0, as numpy and Gymnasium require)."""
-    return _int_at_least(text, 0, ">= 0")
-
-
-#: Most control points ``--n-control`` takes (the fit's matrices grow with it).
-MAX_N_CONTROL = 1000
-
-
-def n_control_int(text: str) -> int:
-    """argparse type: a control-point count, at most :data:`MAX_N_CONTROL` (the lower bound,
-    degree + 1, is :class:`~uav_spline_env.config.SplineConfig`'s check)."""
-    value = _int_at_least(text, 1, "positive")
-    if value > MAX_N_CONTROL:
-        raise argparse.ArgumentTypeError(f"must be at most {MAX_N_CONTROL}, got {value}")
-    return value
-
-
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line, like every other input error."""
 
@@ -142,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("smooth", help="smooth one scenario with one method")
     p.add_argument("scenario", type=Path, help="scenario JSON file")
-    p.add_argument("--method", default="chord", help="solver name (default: chord)")
+    p.add_argument("--method", required=True, help="solver name, e.g. chord or ga+refine")
     p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--out", type=Path, required=True, help="solution JSON to write")
     p.add_argument(
@@ -163,10 +131,7 @@ def build_parser() -> argparse.ArgumentParser:
         ("train", "training.train"),
         ("evaluate", "training.evaluate"),
     ):
-        try:
-            mod = __import__(module, fromlist=["add_arguments"])
-        except ImportError:
-            continue
+        mod = __import__(module, fromlist=["add_arguments"])
         p = sub.add_parser(name, help=(mod.__doc__ or "").strip().splitlines()[0])
         mod.add_arguments(p)
         p.set_defaults(func=mod.run)

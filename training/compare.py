@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.registry import SolverUnavailable, available_methods, make_solver
-from training.cli import positive_int
+from training.arguments import positive_int
 from training.errors import InputError, check_output
 from training.interrupts import sigint_ignored, sigterm_as_interrupt
 from training.report import format_markdown, read_rows, row_from_solution, row_key, write_rows

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from training.cli import positive_int, seed_int
+from training.arguments import positive_int, seed_int
 from training.errors import InputError, check_output
 from training.interrupts import sigterm_as_interrupt
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -29,7 +29,7 @@ from uav_spline_env.evaluation import Evaluation
 from uav_spline_env.io import write_text_atomic
 from uav_spline_env.metrics import Metrics
 
-__all__ = ["Solution", "read_solution", "write_json_atomic", "write_solution"]
+__all__ = ["Solution", "SolutionError", "read_solution", "write_json_atomic", "write_solution"]
 
 
 @dataclass(frozen=True)
@@ -94,9 +94,18 @@ class Solution:
 
     @classmethod
     def from_dict(cls, data: dict) -> Solution:
-        """Inverse of :meth:`to_dict`."""
+        """Inverse of :meth:`to_dict`.
+
+        Raises
+        ------
+        KeyError
+            A field is missing; the key names it (``"metrics.inside_bounds"``).
+        """
         m = dict(data["metrics"])
         compute_time = float(m.pop("compute_time_s", 0.0))
+        for name in (f.name for f in fields(Metrics)):
+            if name not in m:
+                raise KeyError(f"metrics.{name}")
         metrics = Metrics(**m)
         evaluation = Evaluation(
             total=float(data["cost"]["total"]),
@@ -129,7 +138,26 @@ def write_solution(path: str | os.PathLike, solution: Solution) -> None:
     write_json_atomic(path, solution.to_dict())
 
 
+class SolutionError(ValueError):
+    """A solution file that cannot be read; the message names the file and the field."""
+
+
 def read_solution(path: str | os.PathLike) -> Solution:
-    """Read a solution file written by :func:`write_solution`."""
-    with open(path) as fh:
-        return Solution.from_dict(json.load(fh))
+    """Read a solution file written by :func:`write_solution`.
+
+    Raises
+    ------
+    SolutionError
+        Unreadable JSON, or a field missing or of the wrong type.
+    """
+    try:
+        with open(path) as fh:
+            data = json.load(fh)
+    except (OSError, ValueError) as exc:
+        raise SolutionError(f"{path}: cannot read ({exc})") from None
+    try:
+        return Solution.from_dict(data)
+    except KeyError as exc:
+        raise SolutionError(f"{path}: {exc.args[0]}: missing") from None
+    except (TypeError, ValueError, AttributeError) as exc:
+        raise SolutionError(f"{path}: {exc}") from None

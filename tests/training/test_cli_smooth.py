@@ -62,14 +62,17 @@ def test_bad_box_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
-        (["smooth", "missing.json", "--out", "x.json"], "missing.json"),
+        (["smooth", "missing.json", "--method", "chord", "--out", "x.json"], "missing.json"),
         (["smooth", "{sc}", "--method", "nope", "--out", "x.json"], "unknown method"),
-        (["smooth", "{sc}", "--n-control", "3", "--out", "x.json"], "--n-control: n_control"),
+        (["smooth", "{sc}", "--n-control", "3", "--method", "chord", "--out", "x.json"],
+         "--n-control: n_control"),
         (["smooth", "{sc}", "--method", "ppo", "--n-control", "20", "--out", "x.json"],
          "ppo was trained for 14 control points, got 20"),
-        (["smooth", "{sc}", "--preset", "fast", "--out", "x.json"], "--preset: unknown"),
-        (["smooth", "{sc}", "--out", "{sc}/x.json"], "is a file"),
-        (["smooth", "{sc}", "--out", "."], "--out: . exists and is not a file"),
+        (["smooth", "{sc}", "--preset", "fast", "--method", "chord", "--out", "x.json"],
+         "--preset: unknown"),
+        (["smooth", "{sc}", "--method", "chord", "--out", "{sc}/x.json"], "is a file"),
+        (["smooth", "{sc}", "--method", "chord", "--out", "."],
+         "--out: . exists and is not a file"),
     ],
 )
 def test_user_errors_exit_2(args, needle, scenario_file, tmp_path, capsys, monkeypatch):
@@ -91,7 +94,8 @@ def test_scenario_suite_files_round_trip(tmp_path, capsys):
 
 def test_negative_seed_is_an_argparse_error(scenario_file, tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
-        main(["smooth", str(scenario_file), "--seed", "-1", "--out", str(tmp_path / "x.json")])
+        main(["smooth", str(scenario_file), "--method", "chord", "--seed", "-1", "--out",
+              str(tmp_path / "x.json")])
     assert exit_info.value.code == 2
     assert "--seed: must be >= 0" in capsys.readouterr().err
     assert not (tmp_path / "x.json").exists()

@@ -1,0 +1,48 @@
+"""Solution files: one writer, one reader, scipy's BSpline as the check."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy.interpolate import BSpline
+
+from agents.registry import make_solver
+from uav_spline_env.problem import Problem
+from uav_spline_env.scenarios import wall_gap
+from uav_spline_env.solution import SolutionError, read_solution, write_solution
+
+
+@pytest.fixture(scope="module")
+def solution():
+    return make_solver("chord").solve(Problem.from_scenario(wall_gap()), seed=3)
+
+
+def test_round_trip_and_scipy_reproduces_the_curve(solution, tmp_path):
+    path = tmp_path / "sub" / "sol.json"  # the folder is created
+    write_solution(path, solution)
+    back = read_solution(path)
+    assert back.to_dict() == solution.to_dict()
+    data = json.loads(path.read_text())
+    curve = BSpline(np.array(data["knots"]), np.array(data["control_points"]), data["degree"])
+    u = np.linspace(0, 1, 101)
+    np.testing.assert_allclose(curve(u), solution.spline(u), atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda d: d.pop("metrics"), "metrics: missing"),
+        (lambda d: d["metrics"].pop("inside_bounds"), "metrics.inside_bounds: missing"),
+        (lambda d: d.update(knots="nope"), "sol.json"),
+    ],
+)
+def test_a_damaged_file_is_refused_naming_it_and_the_field(solution, tmp_path, edit, message):
+    data = solution.to_dict()
+    edit(data)
+    path = tmp_path / "sol.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(SolutionError, match=message.replace(".", r"\.")):
+        read_solution(path)
+    path.write_text("{trunc")
+    with pytest.raises(SolutionError, match="cannot read"):
+        read_solution(path)
