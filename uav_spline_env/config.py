@@ -19,17 +19,18 @@ class UavLimits:
     Parameters
     ----------
     v_cruise_mps : float
-        Cruise speed, m/s. The curve is flown in time ``T = L / v_cruise`` with ``t = u T``.
+        Cruise speed, m/s (default 10). The curve is flown in time ``T = L / v_cruise`` with
+        ``t = u T``.
     v_max_mps : float
-        Speed limit, m/s.
+        Speed limit, m/s (default 15).
     a_max_mps2 : float
-        Acceleration limit, m/s^2.
+        Acceleration limit, m/s^2 (default 5).
     kappa_max_per_m : float
-        Curvature limit, 1/m (inverse of the tightest turn radius, 20 m).
+        Curvature limit, 1/m (default 0.05: the inverse of the tightest turn radius, 20 m).
     v_min_mps : float
-        Slowest speed the timing ``t = u T`` may ask for, m/s: a curve whose parametric speed
-        nearly stalls hides a near-cusp (a hook of huge curvature on a few centimetres)
-        between the cost's samples.
+        Slowest speed the timing ``t = u T`` may ask for, m/s (default 2): a curve whose
+        parametric speed nearly stalls hides a near-cusp (a hook of huge curvature on a few
+        centimetres) between the cost's samples.
     """
 
     v_cruise_mps: float = 10.0
@@ -45,6 +46,15 @@ class CostWeights:
 
     Each term is scaled to be O(1) for a chord-length fit of a paper-like scenario, so the
     weights compare like with like. ``obstacle`` is large: a collision must dominate.
+
+    Parameters
+    ----------
+    data, curvature, dynamics, length : float
+        Default 1 each.
+    knots : float
+        Default 0.1.
+    obstacle : float
+        Default 10.
     """
 
     data: float = 1.0
@@ -62,19 +72,24 @@ class CostConfig:
     Parameters
     ----------
     weights : CostWeights
+        Default ``CostWeights()``.
     limits : UavLimits
+        Default ``UavLimits()``.
     n_samples : int
-        Parameter samples (uniform in u, trapezoidal weights) used by J. Metrics use a denser
-        grid (see :mod:`uav_spline_env.metrics`).
+        Parameter samples (uniform in u, trapezoidal weights) used by J (default 256).
+        Metrics use a denser grid (see :mod:`uav_spline_env.metrics`).
     data_scale_m : float
-        Deviation that costs 1 in the data term (RMS distance to the raw waypoints), m.
+        Deviation that costs 1 in the data term (RMS distance to the raw waypoints), m
+        (default 10).
     curvature_scale_per_m : float
-        Curvature ``kappa_ref`` in the curvature term ``int kappa^2 ds / (kappa_ref^2 L_raw)``.
+        Curvature ``kappa_ref`` in the curvature term ``int kappa^2 ds / (kappa_ref^2 L_raw)``
+        (default 0.003).
     clearance_margin_m : float
-        Width of the clearance band beyond the buffer where the obstacle penalty starts, m.
+        Width of the clearance band beyond the buffer where the obstacle penalty starts, m
+        (default 10).
     airspace_scale_m : float
         Depth outside the airspace that costs like one margin inside an obstacle's band, m
-        (small: leaving the airspace is steeply penalised).
+        (default 1, small: leaving the airspace is steeply penalised).
     """
 
     weights: CostWeights = field(default_factory=CostWeights)
@@ -93,13 +108,14 @@ class SplineConfig:
     Parameters
     ----------
     degree : int
-        Spline degree (3: cubic, as in the paper).
+        Spline degree (default 3: cubic, as in the paper).
     n_control : int
-        Number of control points ``n``; there are ``n - degree - 1`` interior knots.
+        Number of control points ``n`` (default 14); there are ``n - degree - 1`` interior
+        knots.
     parameterization : str
-        Waypoint parameters: ``"chord"``, ``"centripetal"`` or ``"uniform"``.
+        Waypoint parameters: ``"chord"`` (default), ``"centripetal"`` or ``"uniform"``.
     min_gap_fraction : float
-        Knot repair keeps every knot span >= this fraction of the uniform span.
+        Knot repair keeps every knot span >= this fraction of the uniform span (default 0.1).
     """
 
     degree: int = 3
