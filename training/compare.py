@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.registry import SolverUnavailable, available_methods, make_solver
+from agents.solver import Solver
 from training.arguments import positive_int
 from training.errors import InputError, check_output
 from training.interrupts import sigint_ignored, sigterm_as_interrupt
@@ -84,11 +85,10 @@ class Task:
     inputs: str
 
 
-def inputs_digest(scenario: Scenario, waypoints: np.ndarray, method: str, seed: int) -> str:
+def inputs_digest(scenario: Scenario, waypoints: np.ndarray, solver: Solver, seed: int) -> str:
     """Digest of everything a run's result depends on but the code: the scenario, its raw
     track, the spline and cost settings, the solver's configuration (and the files it loads,
     such as a trained policy) and the seed."""
-    solver = make_solver(method)
     h = hashlib.sha256()
     for part in (repr(scenario), repr(SplineConfig()), repr(CostConfig()), repr(solver),
                  getattr(solver, "fingerprint", ""), str(seed)):
@@ -392,8 +392,9 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / "results.csv"
     rows = read_rows(csv_path)
+    solvers = {m: make_solver(m) for m in methods}  # for the digests: built once per method
     tasks = [Task(s, problems[s.name].waypoints, m, seed, str(solution_file(out, s.name, m, seed)),
-                  inputs_digest(s, problems[s.name].waypoints, m, seed))
+                  inputs_digest(s, problems[s.name].waypoints, solvers[m], seed))
              for s in scenarios for m in methods for seed in range(seeds)]
     pending = [t for t in tasks if _finished(t) is None]
     # Rows of runs to redo (stale, damaged or missing files) go now: a failed redo must not

@@ -75,7 +75,8 @@ def compute_metrics(scenario: Scenario, spline: Spline, limits: UavLimits) -> Me
     X, V = ders[0], ders[1]
     A = ders[2] if k >= 2 else np.zeros_like(X)
     step = np.diff(X, axis=0)
-    length = float(np.sqrt(np.einsum("ij,ij->i", step, step)).sum())
+    chords = np.sqrt(np.einsum("ij,ij->i", step, step))
+    length = float(chords.sum())
     direct = float(np.linalg.norm(np.subtract(scenario.goal, scenario.start)))
     T = length / limits.v_cruise_mps if length > 0 else 1.0
     if k == 1:
@@ -95,7 +96,7 @@ def compute_metrics(scenario: Scenario, spline: Spline, limits: UavLimits) -> Me
         )
         max_speed = float(sp.max() / T)
         max_accel = float(np.sqrt(np.einsum("ij,ij->i", A, A).max()) / T**2)
-    clearance = _min_clearance(scenario, spline, u, X, V)
+    clearance = _min_clearance(scenario, spline, u, X, V, chords)
     inside = bool(scenario.bounds_distance(X).min() >= -1e-9)
     return Metrics(
         length_m=length,
@@ -151,7 +152,12 @@ def _zoom(fn, lo: np.ndarray, hi: np.ndarray, best: float) -> float:
 
 
 def _min_clearance(
-    scenario: Scenario, spline: Spline, u: np.ndarray, X: np.ndarray, V: np.ndarray
+    scenario: Scenario,
+    spline: Spline,
+    u: np.ndarray,
+    X: np.ndarray,
+    V: np.ndarray,
+    chords: np.ndarray,
 ) -> float:
     """Least clearance along the curve: dense samples, then every gap between two samples
     that can hold a lower value zoomed in on.
@@ -181,9 +187,8 @@ def _min_clearance(
         measure = scenario.signed_distance
         d = measure(X)
     best = float(d.min())
-    chord = np.sqrt(np.einsum("ij,ij->i", np.diff(X, axis=0), np.diff(X, axis=0)))
     speed = np.sqrt(np.einsum("ij,ij->i", V, V))
-    arc = 1.1 * np.maximum(chord, np.diff(u) * np.maximum(speed[:-1], speed[1:]))
+    arc = 1.1 * np.maximum(chords, np.diff(u) * np.maximum(speed[:-1], speed[1:]))
     dc = np.minimum(d, cap)  # beyond the band's reach only ``reach`` is known to hold
     gaps = np.nonzero(0.5 * (dc[:-1] + dc[1:] - arc) < best)[0]
     knots, c, k = spline.knots, spline.control_points, spline.degree

@@ -14,6 +14,15 @@ from training.cli import main
 from training.train import HYPERPARAMS_DIR, load_hyperparams
 
 
+def _small_hyperparams(tmp_path: Path, algo: str, env_id: str, **overrides) -> Path:
+    """The project's hyperparameter file with ``overrides`` for ``env_id``, written to tmp."""
+    hp = yaml.safe_load((HYPERPARAMS_DIR / f"{algo}.yml").read_text())
+    hp[env_id].update(overrides)
+    conf = tmp_path / f"{algo}.yml"
+    conf.write_text(yaml.safe_dump(hp))
+    return conf
+
+
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
 def test_hyperparameter_files_parse_and_use_registered_ids(algo):
     table = yaml.safe_load((HYPERPARAMS_DIR / f"{algo}.yml").read_text())
@@ -30,11 +39,8 @@ def test_tiny_train_then_resume_continues(tmp_path: Path):
 
     out = tmp_path / "run"
     # The project's hyperparameters with a small rollout, so 512 steps are two updates.
-    hp = yaml.safe_load((HYPERPARAMS_DIR / "ppo.yml").read_text())
-    hp["UavSplinePlace-v0"].update(n_steps=256, batch_size=64, n_epochs=2,
-                                   env_kwargs={"bank_size": 4})
-    conf = tmp_path / "ppo.yml"
-    conf.write_text(yaml.safe_dump(hp))
+    conf = _small_hyperparams(tmp_path, "ppo", "UavSplinePlace-v0", n_steps=256, batch_size=64,
+                              n_epochs=2, env_kwargs={"bank_size": 4})
     common = ["train", "--algo", "ppo", "--env", "UavSplinePlace-v0", "--n-envs", "1",
               "--out", str(out), "--no-progress", "--eval-freq", "256", "--eval-episodes", "2",
               "--checkpoint-freq", "256", "--hyperparams", str(conf)]
@@ -76,11 +82,8 @@ def test_tiny_train_then_resume_continues(tmp_path: Path):
 def test_short_run_resumes_from_its_final_model(tmp_path: Path):
     from stable_baselines3 import PPO
 
-    hp = yaml.safe_load((HYPERPARAMS_DIR / "ppo.yml").read_text())
-    hp["UavSplinePlace-v0"].update(n_steps=64, batch_size=64, n_epochs=1,
-                                   env_kwargs={"bank_size": 2})
-    conf = tmp_path / "ppo.yml"
-    conf.write_text(yaml.safe_dump(hp))
+    conf = _small_hyperparams(tmp_path, "ppo", "UavSplinePlace-v0", n_steps=64, batch_size=64,
+                              n_epochs=1, env_kwargs={"bank_size": 2})
     out = tmp_path / "run"
     # Checkpoint every 10,000 steps: only the final save can be resumed from.
     common = ["train", "--n-envs", "1", "--out", str(out), "--no-progress", "--eval-freq",
@@ -102,11 +105,8 @@ def test_evaluation_env_goes_through_its_bank():
 
 
 def test_vec_env_choice_reaches_training(tmp_path: Path):
-    hp = yaml.safe_load((HYPERPARAMS_DIR / "ppo.yml").read_text())
-    hp["UavSplinePlace-v0"].update(n_steps=64, batch_size=64, n_epochs=1,
-                                   env_kwargs={"bank_size": 2})
-    conf = tmp_path / "ppo.yml"
-    conf.write_text(yaml.safe_dump(hp))
+    conf = _small_hyperparams(tmp_path, "ppo", "UavSplinePlace-v0", n_steps=64, batch_size=64,
+                              n_epochs=1, env_kwargs={"bank_size": 2})
     out = tmp_path / "run"
     assert main(["train", "--n-envs", "2", "--vec-env", "dummy", "--timesteps", "128",
                  "--out", str(out), "--no-progress", "--eval-freq", "1000",
@@ -141,11 +141,8 @@ def test_train_rejects_bad_input(tmp_path, capsys):
 def test_sac_policy_trains_and_evaluates(tmp_path: Path, env_id, capsys):
     from agents.learned import load_policy
 
-    hp = yaml.safe_load((HYPERPARAMS_DIR / "sac.yml").read_text())
-    hp[env_id].update(learning_starts=32, batch_size=32, buffer_size=1000,
-                      env_kwargs={"bank_size": 2})
-    conf = tmp_path / "sac.yml"
-    conf.write_text(yaml.safe_dump(hp))
+    conf = _small_hyperparams(tmp_path, "sac", env_id, learning_starts=32, batch_size=32,
+                              buffer_size=1000, env_kwargs={"bank_size": 2})
     out = tmp_path / "run"
     assert main(["train", "--algo", "sac", "--env", env_id, "--n-envs", "1",
                  "--timesteps", "64", "--out", str(out), "--no-progress", "--eval-freq", "1000",
