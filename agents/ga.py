@@ -40,7 +40,7 @@ from agents.refine import (
     RefineConfig,
     RefineResult,
     better,
-    escalation,
+    escalate,
     refine,
 )
 from agents.solver import make_solution
@@ -533,19 +533,9 @@ class GARefineSolver:
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
         rng = np.random.default_rng(seed)
-        evaluations = 0
-        chosen: tuple[RefineResult, list[float]] | None = None
-        for prob in escalation(problem, self.growth, self.max_growth):
-            best, history, used = self._solve_at(prob, rng)
-            evaluations += used
-            if chosen is None or better(best, chosen[0]):
-                chosen = (best, history)
-            if best.safe:
-                break
-        assert chosen is not None
-        best, history = chosen
-        if not best.safe:
-            logger.warning("%s on %s: no safe (collision-free, in-bounds) curve found", self.name,
-                           problem.scenario.name)
+        best, history, evaluations = escalate(
+            problem, lambda level: self._solve_at(level, rng), self.growth, self.max_growth,
+            self.name
+        )
         elapsed = time.perf_counter() - t0
         return make_solution(problem, self.name, best.spline, elapsed, evaluations, seed, history)

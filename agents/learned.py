@@ -42,9 +42,10 @@ from agents.ga import GAConfig, initial_population, run_ga
 from agents.refine import (
     ESCALATION_GROWTH,
     ESCALATION_STEPS,
+    Attempt,
     RefineConfig,
     better,
-    escalation,
+    escalate,
     refine,
 )
 from agents.registry import SolverUnavailable
@@ -410,26 +411,29 @@ class PPORefineSolver:
 
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
-        knots, scored = self.placer.best_knots(problem, np.random.default_rng(seed))
-        starts = [knots]
-        if self.include_chord:
-            starts.append(problem.chord_knots())
-        results = [refine(problem, problem.spline_from_knots(k), self.config) for k in starts]
-        evaluations = scored + len(starts) - 1 + sum(r.evaluations for r in results)
-        best = results[0]
-        for r in results[1:]:
-            best = r if better(r, best) else best
-        if not best.safe:
-            # More control points than the policy knows: chord knots, as chord+refine would.
-            for prob in list(escalation(problem, self.growth, self.max_growth))[1:]:
-                r = refine(prob, prob.spline_from_knots(prob.chord_knots()), self.config)
-                evaluations += r.evaluations + 1
+
+        def attempt(level: Problem) -> Attempt:
+            if level is not problem:
+                # More control points than the policy knows: chord knots, as chord+refine.
+                r = refine(level, level.spline_from_knots(level.chord_knots()), self.config)
+                return r, r.history, r.evaluations + 1
+            knots, scored = self.placer.best_knots(problem, np.random.default_rng(seed))
+            starts = [knots]
+            if self.include_chord:
+                starts.append(problem.chord_knots())
+            results = [refine(problem, problem.spline_from_knots(k), self.config)
+                       for k in starts]
+            best = results[0]
+            for r in results[1:]:
                 best = r if better(r, best) else best
-                if r.safe:
-                    break
+            return best, best.history, scored + len(starts) - 1 + sum(r.evaluations
+                                                                      for r in results)
+
+        best, history, evaluations = escalate(problem, attempt, self.growth, self.max_growth,
+                                              self.name)
         elapsed = time.perf_counter() - t0
         return make_solution(problem, self.name, best.spline, elapsed, evaluations, seed,
-                             best.history)
+                             history)
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,7 @@ from __future__ import annotations
 import functools
 import logging
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -50,6 +50,7 @@ __all__ = [
     "ChordRefineSolver",
     "RefineConfig",
     "RefineResult",
+    "escalate",
     "escalation",
     "refine",
     "violating_samples",
@@ -129,34 +130,34 @@ def better(a: RefineResult, b: RefineResult) -> bool:
     return (a.safe, -a.cost) > (b.safe, -b.cost)
 
 
-def violating_samples(problem: Problem, mats: list[np.ndarray], c: np.ndarray) -> np.ndarray:
+def violating_samples(problem: Problem, knots: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Which cost samples violate a limit, shape ``(S,)`` bool.
 
-    A sample violates when its curvature exceeds ``kappa_max``, its speed or acceleration
-    exceeds the UAV limits (flown at cruise speed over the curve's length), it lies within
-    buffer + margin of an obstacle, or it is outside the airspace.
+    A sample violates when its curvature exceeds ``kappa_max``, its speed leaves
+    [``v_min``, ``v_max``] or its acceleration exceeds ``a_max`` (flown at cruise speed over
+    the curve's length), it lies within buffer + margin of an obstacle, or it is outside the
+    airspace: where a hinge of J's dynamics or obstacle term is active. The quantities are
+    J's own (:attr:`uav_spline_env.cost.CostResult.samples`), at ``problem.sample_params``.
 
     Parameters
     ----------
     problem : Problem
-    mats : list of ndarray
-        :func:`uav_spline_env.cost.gradient_bases` of the knots.
+    knots : ndarray, shape (m,)
+        Full knot vector.
     c : ndarray, shape (n, 3)
         Control points, m.
     """
     lim = problem.cost_config.limits
-    B0, B1, B2 = mats[:3]
-    X, V, A = B0 @ c, B1 @ c, B2 @ c
-    sp = np.maximum(np.linalg.norm(V, axis=1), 1e-9)
-    kappa = np.linalg.norm(np.cross(V, A), axis=1) / sp**3
-    T = max(float((problem.sample_weights * sp).sum()), 1e-9) / lim.v_cruise_mps
+    s = problem.cost(knots, c, samples=True).samples
+    speed = s["speed"][0]
     reach = problem.scenario.buffer + problem.cost_config.clearance_margin_m
     return (
-        (kappa > lim.kappa_max_per_m)
-        | (sp / T > lim.v_max_mps)
-        | (np.linalg.norm(A, axis=1) / T**2 > lim.a_max_mps2)
-        | (problem.band.distance(X) < reach)
-        | (problem.scenario.bounds_distance(X) < 0.0)
+        (s["kappa"][0] > lim.kappa_max_per_m)
+        | (speed > lim.v_max_mps)
+        | (speed < lim.v_min_mps)
+        | (s["acceleration"][0] > lim.a_max_mps2)
+        | (s["clearance"][0] < reach)
+        | (s["bounds"][0] < 0.0)
     )
 
 
@@ -259,7 +260,7 @@ def refine(problem: Problem, spline: Spline, config: RefineConfig | None = None)
             problem, cost_config=replace(problem.cost_config,
                                          weights=replace(weights, obstacle=w_obs)))
         if cfg.local_iter > 0:
-            bad = violating_samples(prob, mats, c)
+            bad = violating_samples(prob, knots, c)
             touch = np.abs(mats[0][bad]).sum(axis=0) > 0 if bad.any() else np.zeros(n, bool)
             local = interior[touch[1:-1]]
             if 0 < len(local) < len(interior):
@@ -327,6 +328,52 @@ def escalation(problem: Problem, growth: float, max_growth: int) -> Iterator[Pro
         yield replace(problem, spline=replace(problem.spline, n_control=n))
 
 
+#: One escalation level's attempt: (best result, its J history, J evaluations used).
+Attempt = tuple[RefineResult, Sequence[float], int]
+
+
+def escalate(
+    problem: Problem,
+    attempt: Callable[[Problem], Attempt],
+    growth: float,
+    max_growth: int,
+    name: str,
+) -> Attempt:
+    """Run ``attempt`` on each :func:`escalation` level until one is safe.
+
+    Parameters
+    ----------
+    problem : Problem
+    attempt : callable
+        ``attempt(level)`` solves one level (``problem`` itself first) and returns its best
+        result, that result's J history and the J evaluations it used.
+    growth, max_growth : float, int
+        As for :func:`escalation`.
+    name : str
+        Method name, for the warning when no level gives a safe curve.
+
+    Returns
+    -------
+    (RefineResult, history, int)
+        The best level's result and history (safe first, then lowest J: :func:`better`), and
+        the evaluations of every level tried.
+    """
+    chosen: Attempt | None = None
+    evaluations = 0
+    for level in escalation(problem, growth, max_growth):
+        res, history, used = attempt(level)
+        evaluations += used
+        if chosen is None or better(res, chosen[0]):
+            chosen = (res, history, used)
+        if res.safe:
+            break
+    assert chosen is not None
+    if not chosen[0].safe:
+        logger.warning("%s on %s: no safe (collision-free, in-bounds) curve found", name,
+                       problem.scenario.name)
+    return chosen[0], chosen[1], evaluations
+
+
 @dataclass(frozen=True)
 class ChordRefineSolver:
     """Chord-length knots, pinned least-squares fit, then :func:`refine` (the analytic pipeline).
@@ -356,19 +403,13 @@ class ChordRefineSolver:
 
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
-        evaluations = 0
-        best: RefineResult | None = None
-        for prob in escalation(problem, self.growth, self.max_growth):
-            res = refine(prob, prob.spline_from_knots(prob.chord_knots()), self.config)
-            evaluations += res.evaluations + 1
-            if best is None or (res.safe and not best.safe):
-                best = res
-            if res.safe:
-                break
-        assert best is not None
-        if not best.safe:
-            logger.warning("%s on %s: no safe (collision-free, in-bounds) curve found", self.name,
-                           problem.scenario.name)
+
+        def attempt(level: Problem) -> Attempt:
+            res = refine(level, level.spline_from_knots(level.chord_knots()), self.config)
+            return res, res.history, res.evaluations + 1
+
+        best, history, evaluations = escalate(problem, attempt, self.growth, self.max_growth,
+                                              self.name)
         elapsed = time.perf_counter() - t0
         return make_solution(problem, self.name, best.spline, elapsed, evaluations, seed,
-                             best.history)
+                             history)

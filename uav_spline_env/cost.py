@@ -66,7 +66,10 @@ class CostResult:
         With ``cost(..., samples=True)``: what J saw at its samples, for observation features
         without evaluating again: ``points`` (P, S, 3) m, ``kappa`` (P, S) 1/m,
         ``clearance`` (P, S) m (exact below buffer + margin, larger values capped there
-        or beyond), ``residual`` (P, W) m (waypoint distance to the curve at its parameter).
+        or beyond), ``bounds`` (P, S) m (distance to the airspace's walls, negative outside),
+        ``speed`` (P, S) m/s and ``acceleration`` (P, S) m/s^2 (flown at cruise speed over
+        the curve's length, as the dynamics term has them), ``residual`` (P, W) m (waypoint
+        distance to the curve at its parameter).
     """
 
     total: np.ndarray
@@ -131,6 +134,7 @@ def _terms_from_samples(
     dev = at_waypoints - problem.waypoints
     sq_dev = np.einsum("...i,...i->...", dev, dev)
     clearance = problem.band.distance(points)
+    bounds = problem.scenario.bounds_distance(points)
     integral = np.empty((P, 3))
     _integrals(
         ds,
@@ -138,20 +142,23 @@ def _terms_from_samples(
         vel,
         acc,
         clearance,
-        problem.scenario.bounds_distance(points),
+        bounds,
         problem.limit_scale,
         problem.scenario.buffer + m,
         1.0 / m,
         1.0 / cfg.airspace_scale_m,
         integral,
     )
-    table = np.empty((P, len(TERMS)))
-    table[:, 0] = sq_dev.sum(axis=-1) * (1.0 / (sq_dev.shape[-1] * cfg.data_scale_m**2))
-    table[:, 1] = integral[:, 0] * problem.curvature_norm
-    table[:, 2] = integral[:, 1] / np.maximum(L, 1e-9)
-    table[:, 3] = L * (1.0 / problem.raw_length_m)
-    table[:, 4] = _knot_term(knots, degree)
-    table[:, 5] = integral[:, 2] * (1.0 / m)
+    table = np.column_stack(_normalised_terms(
+        problem,
+        sq_dev.sum(axis=-1),
+        sq_dev.shape[-1],
+        integral[:, 0] * problem.curvature_norm,
+        integral[:, 1] / np.maximum(L, 1e-9),
+        L,
+        _knot_term(knots, degree),
+        integral[:, 2] * (1.0 / m),
+    ))
     total = table @ problem.weight_vector
     terms = {name: table[:, i] for i, name in enumerate(TERMS)}
     extra = None
@@ -160,9 +167,24 @@ def _terms_from_samples(
             "points": points,
             "kappa": kappa,
             "clearance": clearance,
+            "bounds": bounds,
+            "speed": vel,
+            "acceleration": acc,
             "residual": np.sqrt(sq_dev),
         }
     return CostResult(total=total, terms=terms, samples=extra)
+
+
+def _normalised_terms(problem, sq_dev, n_waypoints, curvature, dynamics, length_m, knots,
+                      obstacle):
+    """The normalised terms in :data:`TERMS` order, from their sums (arrays or floats).
+
+    ``sq_dev`` is the sum of the squared waypoint deviations, m^2. ``curvature``,
+    ``dynamics`` and ``obstacle`` arrive normalised (by the kernel that integrated them); the
+    data, length and knot terms are normalised here.
+    """
+    data = sq_dev * (1.0 / (n_waypoints * problem.cost_config.data_scale_m**2))
+    return (data, curvature, dynamics, length_m * (1.0 / problem.raw_length_m), knots, obstacle)
 
 
 @njit(cache=True, error_model="numpy")
@@ -333,17 +355,18 @@ def cost_and_gradient(
     )
     curvature, dynamics, obstacle, L = sums
     dev = Xw - problem.waypoints
-    data = (dev * dev).sum() / len(dev) / cfg.data_scale_m**2
     gXw = w.data * 2.0 * dev / (len(dev) * cfg.data_scale_m**2)
-    knots_term = float(_knot_term(np.asarray(knots, dtype=float), problem.degree))
-    total = (
-        w.data * data
-        + w.curvature * curvature
-        + w.dynamics * dynamics
-        + w.length * L / problem.raw_length_m
-        + w.knots * knots_term
-        + w.obstacle * obstacle
+    terms = _normalised_terms(
+        problem,
+        float((dev * dev).sum()),
+        len(dev),
+        curvature,
+        dynamics,
+        L,
+        float(_knot_term(np.asarray(knots, dtype=float), problem.degree)),
+        obstacle,
     )
+    total = sum(getattr(w, name) * t for name, t in zip(TERMS, terms, strict=True))
     grad = B0.T @ gX + B1.T @ gV + B2.T @ gA + Bw.T @ gXw
     return float(total), grad
 

@@ -4,6 +4,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from scipy.interpolate import BSpline
 
 from agents.refine import (
     ESCALATION_GROWTH,
@@ -14,7 +15,6 @@ from agents.refine import (
     refine,
     violating_samples,
 )
-from uav_spline_env.cost import gradient_bases
 from uav_spline_env.evaluation import evaluate
 from uav_spline_env.problem import Problem
 from uav_spline_env.scenarios import paper_like, wall_gap
@@ -87,9 +87,31 @@ def test_failure_is_reported_and_weight_retries_are_bounded():
 
 def test_violating_samples_flag_the_collision(problem):
     spline = problem.spline_from_knots(problem.chord_knots())
-    mats = gradient_bases(problem, spline.knots)
-    bad = violating_samples(problem, mats, spline.control_points)
+    bad = violating_samples(problem, spline.knots, spline.control_points)
     assert bad.shape == problem.sample_params.shape and bad.any() and not bad.all()
+    clearance = problem.scenario.signed_distance(spline(problem.sample_params))
+    reach = problem.scenario.buffer + problem.cost_config.clearance_margin_m
+    assert bad[clearance < reach].all()
+
+
+def test_violating_samples_flag_a_stall_below_v_min():
+    # A straight flight through open air whose control points bunch up mid-way: no curvature,
+    # no obstacle, in bounds; only the speed drops below v_min there (scipy's derivative).
+    sc = dataclasses.replace(wall_gap(), obstacles=())
+    pb = Problem.from_scenario(sc)
+    n = pb.n_control
+    f = np.r_[np.linspace(0.0, 0.45, n // 2), np.linspace(0.55, 1.0, n - n // 2)]
+    f[n // 2 - 1 : n // 2 + 2] = 0.5
+    c = sc.start + f[:, None] * (np.asarray(sc.goal) - sc.start)
+    knots = pb.full_knots(pb.chord_knots())
+    speed = np.linalg.norm(BSpline(knots, c, 3).derivative()(pb.sample_params), axis=1)
+    lim = pb.cost_config.limits
+    v = speed * lim.v_cruise_mps / (pb.sample_weights * speed).sum()
+    slow = v < lim.v_min_mps
+    assert slow.any()
+    bad = violating_samples(pb, knots, c)
+    assert bad[slow].all()
+    assert not bad[(v > lim.v_min_mps * 1.01) & (v < lim.v_max_mps * 0.99)].any()
 
 
 def test_escalation_grows_the_control_points(problem):
