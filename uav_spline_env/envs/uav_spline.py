@@ -38,6 +38,7 @@ __all__ = [
     "check_action",
     "UavSplineEnv",
     "log_cost_ratio",
+    "step_reward",
 ]
 
 logger = logging.getLogger(__name__)
@@ -54,18 +55,67 @@ DEFAULT_MAX_EPISODE_STEPS = 50
 _RENDER_SAMPLES = 400
 
 
-def log_cost_ratio(j: float, j0: float) -> float:
-    """``log(j0 / j)`` clipped to ``[-REWARD_CLIP, REWARD_CLIP]``: 0 at the chord fit."""
-    return min(max(math.log(j0 / j), -REWARD_CLIP), REWARD_CLIP)
+def log_cost_ratio(j, j0: float):
+    """``log(j0 / j)`` clipped to ``[-REWARD_CLIP, REWARD_CLIP]``: 0 at the chord fit.
+
+    ``j`` is a float or an array (one entry per env); the result has its shape.
+    """
+    return np.clip(np.log(j0 / j), -REWARD_CLIP, REWARD_CLIP)
 
 
-def global_features(
-    j0: float, j: float, terms: dict[str, float], extra: Sequence[float] = ()
-) -> list[float]:
-    """``[log J0, log J/J0, terms..., *extra]`` squashed into [-1, 1] (see the class docs)."""
-    out = [math.tanh(math.log1p(j0) / 8.0), math.tanh(math.log(j / j0) / 5.0)]
-    out += [math.tanh(0.5 * math.log1p(terms[t])) for t in TERMS]
-    out += list(extra)
+def step_reward(mode: str, j, j0: float, last_c=0.0) -> tuple[Any, Any]:
+    """The reward of a step that reaches cost ``j``, and the new ``log(J0 / J)``.
+
+    Parameters
+    ----------
+    mode : {"cost", "improvement", "linear"}
+        ``log(J0 / J)``; its change since the last step (``last_c``); ``-J / J0``. Each
+        clipped to ``REWARD_CLIP``.
+    j : float or ndarray, shape (N,)
+        Cost after the step.
+    j0 : float
+        Cost of the chord fit the episode started from.
+    last_c : float or ndarray, shape (N,)
+        ``log(J0 / J)`` before the step.
+
+    Returns
+    -------
+    reward, c : float or ndarray, shape (N,)
+    """
+    c = log_cost_ratio(j, j0)
+    if mode == "cost":
+        return c, c
+    if mode == "improvement":
+        return c - last_c, c
+    return -np.minimum(np.divide(j, j0), REWARD_CLIP), c
+
+
+def global_features(j0: float, j, terms: dict[str, Any], extra: Sequence[float] = ()) -> np.ndarray:
+    """``[log J0, log J/J0, terms..., *extra]`` squashed into [-1, 1] (see the class docs).
+
+    Parameters
+    ----------
+    j0 : float
+    j : float or ndarray, shape (N,)
+    terms : dict of str to float or ndarray, shape (N,)
+        J's terms, keyed by :data:`~uav_spline_env.cost.TERMS`.
+    extra : sequence of float
+        Appended as they are (shared by every env of a batch).
+
+    Returns
+    -------
+    ndarray, shape (2 + len(TERMS) + len(extra),) or (N, ...)
+    """
+    j = np.asarray(j, dtype=float)
+    n = len(TERMS)
+    out = np.empty(j.shape + (2 + n + len(extra),))
+    out[..., 0] = math.tanh(math.log1p(j0) / 8.0)
+    out[..., 1] = np.tanh(np.log(j / j0) / 5.0)
+    for k, name in enumerate(TERMS):
+        out[..., 2 + k] = terms[name]
+    t = out[..., 2 : 2 + n]
+    np.tanh(0.5 * np.log1p(t), out=t)
+    out[..., 2 + n :] = extra
     return out
 
 
@@ -462,7 +512,6 @@ class UavSplineEnv(SplineEnvBase):
         self._full: np.ndarray | None = None
         self._points: np.ndarray | None = None
         self._offsets = np.zeros((n_control - 2, 3))
-        self._pad = np.r_[0.0, np.zeros(q), 1.0]
         self._t = 0
         self._last_j = 0.0
         self._last_c = 0.0
@@ -493,43 +542,17 @@ class UavSplineEnv(SplineEnvBase):
             raise ResetNeeded("call reset() before step()")
         a = check_action(action, self._act_shape)
         p = e.problem
-        q = self.n_interior
-        if self._moves_knots:
-            t = self._knots
-            ak = a[:q]
-            pad = self._pad  # [0, t, 1]
-            pad[1:-1] = t
-            gap = pad[1:] - pad[:-1]  # (q + 1,)
-            # Right gap for positive moves, left gap for negative ones: stays within neighbours.
-            move = ak * self.knot_step_fraction * np.where(ak > 0.0, gap[1:], gap[:-1])
-            t = p.repair(t + move)
-            self._knots = t
-            self._full = full = p.full_knots(t)
-            c = p.fit(t, full)
-        else:
-            full = self._full
-            c = e.chord_control_points
-        if self._moves_points:
-            off = self._offsets
-            off += a[-off.size :].reshape(off.shape) * self.max_offset_step_m
-            np.clip(off, -self.max_offset_m, self.max_offset_m, out=off)
-            c = c.copy()
-            c[1:-1] += off
-        self._points = c
-        res = p.cost(full, c, samples=True)
+        self._knots, self._full, self._points = self.apply_action(
+            e, self._knots, self._full, self._offsets, a
+        )
+        res = p.cost(self._full, self._points, samples=True)
         j = float(res.total[0])
         if not (math.isfinite(j) and j > 0.0):  # the core guarantees this; fail loudly if not
             raise RuntimeError(f"{e.name}: cost J={j!r} at step {self._t}; knots={self._knots}")
         self._t += 1
         truncated = self._t >= self.horizon
-        c_now = log_cost_ratio(j, e.j0)
-        if self.reward_mode == "cost":
-            reward = c_now
-        elif self.reward_mode == "improvement":
-            reward = c_now - self._last_c
-        else:
-            reward = -min(j / e.j0, REWARD_CLIP)
-        self._last_j, self._last_c = j, c_now
+        reward, self._last_c = step_reward(self.reward_mode, j, e.j0, self._last_c)
+        self._last_j = j
         terms = {t: float(res.terms[t][0]) for t in TERMS}
         obs = self._observation(e.featurizer(res)[0], j, terms)
         info = self._info(terms, j, truncated)
@@ -538,6 +561,57 @@ class UavSplineEnv(SplineEnvBase):
         return obs, float(reward), False, truncated, info
 
     # --- helpers ---------------------------------------------------------------------------
+
+    def apply_action(
+        self,
+        entry: PreparedScenario,
+        knots: np.ndarray,
+        full: np.ndarray,
+        offsets: np.ndarray,
+        action: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The curve after one step, for one env or a batch of ``N`` on one scenario.
+
+        Parameters
+        ----------
+        entry : PreparedScenario
+        knots : ndarray, shape (q,) or (N, q)
+            Interior knots before the step.
+        full : ndarray, shape (q + 8,) or (N, q + 8)
+            Their clamped vector (used as is when the action does not move knots).
+        offsets : ndarray, shape (n_control - 2, 3) or (N, n_control - 2, 3)
+            Accumulated control-point offsets, m; updated in place.
+        action : ndarray, shape (A,) or (N, A)
+            Already clipped to [-1, 1].
+
+        Returns
+        -------
+        knots, full, control_points : ndarray
+            Shapes ``(..., q)``, ``(..., q + 8)``, ``(..., n_control, 3)``; the control
+            points are a fresh array.
+        """
+        p = entry.problem
+        q = self.n_interior
+        if self._moves_knots:
+            ak = action[..., :q]
+            gap = np.empty(knots.shape[:-1] + (q + 1,))  # np.diff(prepend, append): 5x slower
+            gap[..., 0] = knots[..., 0]
+            np.subtract(knots[..., 1:], knots[..., :-1], out=gap[..., 1:-1])
+            gap[..., -1] = 1.0 - knots[..., -1]
+            # Right gap for positive moves, left gap for negative ones: stays within neighbours.
+            move = ak * self.knot_step_fraction * np.where(ak > 0.0, gap[..., 1:], gap[..., :-1])
+            knots = p.repair(knots + move)
+            full = p.full_knots(knots)
+            c = p.fit(knots, full)
+        else:
+            c = np.array(np.broadcast_to(entry.chord_control_points,
+                                         offsets.shape[:-2] + entry.chord_control_points.shape))
+        if self._moves_points:
+            step = action[..., q if self._moves_knots else 0 :].reshape(offsets.shape)
+            offsets += step * self.max_offset_step_m
+            np.clip(offsets, -self.max_offset_m, self.max_offset_m, out=offsets)
+            c[..., 1:-1, :] += offsets
+        return knots, full, c
 
     def _observation(
         self, spline_features: np.ndarray, j: float, terms: dict[str, float]

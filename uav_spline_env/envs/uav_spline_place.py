@@ -22,11 +22,10 @@ from uav_spline_env.envs.scenario_source import (
     ScenarioLike,
 )
 from uav_spline_env.envs.uav_spline import (
-    REWARD_CLIP,
     SplineEnvBase,
     check_action,
     global_features,
-    log_cost_ratio,
+    step_reward,
 )
 from uav_spline_env.problem import Problem
 
@@ -165,7 +164,7 @@ def observation(entry: PreparedScenario, layout: dict[str, slice]) -> np.ndarray
     obs[layout["spline"]] = entry.chord_features.ravel()
     obs[layout["gaps"]] = entry.chord_gap_features.ravel()
     glob = global_features(entry.j0, entry.j0, entry.terms0)
-    obs[layout["global"]] = [glob[0]] + glob[2:]  # log J/J0 is always 0 here: left out
+    obs[layout["global"]] = np.delete(glob, 1)  # log J/J0 is always 0 here: left out
     return np.clip(obs, -1.0, 1.0, out=obs)
 
 
@@ -330,10 +329,7 @@ class UavSplinePlaceEnv(SplineEnvBase):
         if not (math.isfinite(j) and j > 0.0):
             raise RuntimeError(f"{e.name}: cost J={j!r} for knots {t}")
         self._knots, self._points, self._last_j, self._done = t, c, j, True
-        if self.reward_mode == "cost":
-            reward = log_cost_ratio(j, e.j0)
-        else:
-            reward = -min(j / e.j0, REWARD_CLIP)
+        reward, _ = step_reward(self.reward_mode, j, e.j0)
         terms = {name: float(res.terms[name][0]) for name in TERMS}
         info = self._info(terms, j, True)
         info["knots"] = t

@@ -13,7 +13,6 @@ returned observation is the new episode's, the old one is in ``info["final_obs"]
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -30,8 +29,9 @@ from uav_spline_env.envs.scenario_source import N_BINS, PreparedScenario, Scenar
 from uav_spline_env.envs.uav_spline import (
     DEFAULT_MAX_EPISODE_STEPS,
     INFO_METRICS,
-    REWARD_CLIP,
     UavSplineEnv,
+    global_features,
+    step_reward,
 )
 
 __all__ = ["UavSplineVectorEnv", "to_sb3"]
@@ -185,35 +185,16 @@ class UavSplineVectorEnv(VectorEnv):
             raise ValueError(f"actions[{i}][{j}] is {a[i, j]!r}: actions must be finite")
         a = np.clip(a, -1.0, 1.0)
         p = e.problem
-        q = tp.n_interior
-        if tp._moves_knots:
-            ak = a[:, :q]
-            gap = np.diff(self._knots, axis=1, prepend=0.0, append=1.0)
-            move = ak * tp.knot_step_fraction * np.where(ak > 0.0, gap[:, 1:], gap[:, :-1])
-            self._knots = p.repair(self._knots + move)
-            self._full = p.full_knots(self._knots)
-            c = p.fit(self._knots)
-        else:
-            c = np.repeat(e.chord_control_points[None], N, axis=0)
-        if tp._moves_points:
-            off = self._offsets
-            off += a[:, q if tp._moves_knots else 0 :].reshape(off.shape) * tp.max_offset_step_m
-            np.clip(off, -tp.max_offset_m, tp.max_offset_m, out=off)
-            c[:, 1:-1] += off
-        self._points = c
-        res = p.cost(self._full, c, samples=True)
+        self._knots, self._full, self._points = tp.apply_action(
+            e, self._knots, self._full, self._offsets, a
+        )
+        res = p.cost(self._full, self._points, samples=True)
         j = np.asarray(res.total, dtype=float)
         if not (np.isfinite(j).all() and (j > 0).all()):
             raise RuntimeError(f"{e.name}: invalid cost J={j!r} at step {self._t}")
         self._t += 1
-        c_now = np.clip(np.log(e.j0 / j), -REWARD_CLIP, REWARD_CLIP)
-        if tp.reward_mode == "cost":
-            reward = c_now
-        elif tp.reward_mode == "improvement":
-            reward = c_now - self._last_c
-        else:
-            reward = -np.minimum(j / e.j0, REWARD_CLIP)
-        self._last_c, self._last_j = c_now, j
+        reward, self._last_c = step_reward(tp.reward_mode, j, e.j0, self._last_c)
+        self._last_j = j
         obs = self._observation(e.featurizer(res), j, res.terms)
         done = self._t >= self.max_episode_steps
         infos = self._infos(j, res.terms, done)
@@ -238,12 +219,7 @@ class UavSplineVectorEnv(VectorEnv):
         obs[:, lay["knots"]] = 2.0 * self._knots - 1.0
         obs[:, lay["path"]] = e.path_features.ravel()
         obs[:, lay["spline"]] = feats.reshape(N, -1)
-        g = obs[:, lay["global"]]
-        g[:, 0] = math.tanh(math.log1p(e.j0) / 8.0)
-        g[:, 1] = np.tanh(np.log(j / e.j0) / 5.0)
-        for k, t in enumerate(TERMS):
-            g[:, 2 + k] = np.tanh(0.5 * np.log1p(terms[t]))
-        g[:, -1] = self._t / self.horizon
+        obs[:, lay["global"]] = global_features(e.j0, j, terms, (self._t / self.horizon,))
         if "offsets" in lay:
             obs[:, lay["offsets"]] = self._offsets.reshape(N, -1) / tp.max_offset_m
         return np.clip(obs, -1.0, 1.0, out=obs)
