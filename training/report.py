@@ -125,8 +125,8 @@ def read_rows(path: str | os.PathLike) -> dict[tuple[str, str, int], dict[str, o
 def _cell(value: object) -> str:
     if isinstance(value, bool | np.bool_):
         return "True" if value else "False"
-    if isinstance(value, float):
-        return repr(value)
+    if isinstance(value, float | np.floating):
+        return repr(float(value))  # the repr of np.float64 is "np.float64(...)"
     return str(value)
 
 

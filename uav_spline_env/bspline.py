@@ -35,8 +35,9 @@ __all__ = [
 ]
 
 #: Relative weight of the second-difference regulariser in :func:`fit_control_points`; scaled
-#: by the mean diagonal of ``B^T B`` so it is dimensionless. Small enough to change a well-posed
-#: fit by ~1e-6 m, large enough that coincident knots or few waypoints never make it singular.
+#: by the mean diagonal of ``B^T B`` so it is dimensionless. Small enough to move a well-posed
+#: fit's curve by ~2 mm (control points by ~5 mm; chord knots, paper-like scenarios), large
+#: enough that coincident knots or few waypoints never make it singular.
 DEFAULT_REGULARIZATION = 1e-6
 
 

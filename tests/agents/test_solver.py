@@ -1,0 +1,58 @@
+"""make_solution: the shared evaluator's verdict, plain types, and a file round trip."""
+
+import json
+
+import numpy as np
+import pytest
+
+from agents.solver import make_solution
+from uav_spline_env.evaluation import evaluate
+from uav_spline_env.problem import Problem
+from uav_spline_env.scenarios import wall_gap
+from uav_spline_env.solution import Solution, read_solution, write_solution
+
+
+@pytest.fixture(scope="module")
+def problem() -> Problem:
+    return Problem.from_scenario(wall_gap())
+
+
+@pytest.fixture(scope="module")
+def spline(problem):
+    return problem.spline_from_knots(problem.chord_knots())
+
+
+def test_solution_carries_the_shared_evaluation(problem, spline):
+    sol = make_solution(problem, "mine", spline, 0.25, 7, seed=3, history=[9.0, 4.0, 2.5])
+    assert isinstance(sol, Solution)
+    assert (sol.scenario, sol.method, sol.seed) == (problem.scenario.name, "mine", 3)
+    assert sol.spline is spline
+    assert sol.evaluation == evaluate(problem, spline)
+    assert (sol.compute_time_s, sol.evaluations, sol.history) == (0.25, 7, (9.0, 4.0, 2.5))
+    assert sol.inputs is None
+
+
+def test_defaults_are_no_seed_and_no_history(problem, spline):
+    sol = make_solution(problem, "mine", spline, 0.0, 1)
+    assert sol.seed is None and sol.history == ()
+
+
+def test_numpy_values_become_plain_python(problem, spline, tmp_path):
+    sol = make_solution(problem, "mine", spline, np.float32(0.5), np.int64(12), seed=0,
+                        history=np.array([3.0, 2.0], dtype=np.float32))
+    assert type(sol.compute_time_s) is float and type(sol.evaluations) is int
+    assert all(type(v) is float for v in sol.history) and sol.history == (3.0, 2.0)
+    json.dumps(sol.to_dict())  # nothing numpy left in the file's mapping
+    path = tmp_path / "sol.json"
+    write_solution(path, sol)
+    back = read_solution(path)
+    assert back.to_dict() == sol.to_dict()
+    assert back.evaluation.total == sol.evaluation.total
+
+
+def test_a_polyline_solution_is_scored_as_a_polyline(problem):
+    poly = problem.polyline()
+    sol = make_solution(problem, "polyline", poly, 0.0, 0)
+    assert sol.spline.degree == 1
+    assert sol.evaluation.metrics.length_m == pytest.approx(problem.raw_length_m, rel=1e-9)
+    assert sol.evaluation.collision_free
