@@ -58,8 +58,10 @@ _RENDER_SAMPLES = 400
 def log_cost_ratio(j, j0: float):
     """``log(j0 / j)`` clipped to ``[-REWARD_CLIP, REWARD_CLIP]``: 0 at the chord fit.
 
-    ``j`` is a float or an array (one entry per env); the result has its shape.
+    ``j`` is a float (the result is a float) or an array, one entry per env.
     """
+    if isinstance(j, float):  # the single env's hot path: math is ~5x faster on a float
+        return min(max(math.log(j0 / j), -REWARD_CLIP), REWARD_CLIP)
     return np.clip(np.log(j0 / j), -REWARD_CLIP, REWARD_CLIP)
 
 
@@ -87,10 +89,12 @@ def step_reward(mode: str, j, j0: float, last_c=0.0) -> tuple[Any, Any]:
         return c, c
     if mode == "improvement":
         return c - last_c, c
-    return -np.minimum(np.divide(j, j0), REWARD_CLIP), c
+    return -np.minimum(j / j0, REWARD_CLIP) if np.ndim(j) else -min(j / j0, REWARD_CLIP), c
 
 
-def global_features(j0: float, j, terms: dict[str, Any], extra: Sequence[float] = ()) -> np.ndarray:
+def global_features(
+    j0: float, j, terms: dict[str, Any], extra: Sequence[float] = ()
+) -> list[float] | np.ndarray:
     """``[log J0, log J/J0, terms..., *extra]`` squashed into [-1, 1] (see the class docs).
 
     Parameters
@@ -104,19 +108,16 @@ def global_features(j0: float, j, terms: dict[str, Any], extra: Sequence[float] 
 
     Returns
     -------
-    ndarray, shape (2 + len(TERMS) + len(extra),) or (N, ...)
+    list of float, or ndarray, shape (N, 2 + len(TERMS) + len(extra))
+        A list for a float ``j`` (what an observation slice takes fastest).
     """
-    j = np.asarray(j, dtype=float)
-    n = len(TERMS)
-    out = np.empty(j.shape + (2 + n + len(extra),))
-    out[..., 0] = math.tanh(math.log1p(j0) / 8.0)
-    out[..., 1] = np.tanh(np.log(j / j0) / 5.0)
-    for k, name in enumerate(TERMS):
-        out[..., 2 + k] = terms[name]
-    t = out[..., 2 : 2 + n]
-    np.tanh(0.5 * np.log1p(t), out=t)
-    out[..., 2 + n :] = extra
-    return out
+    xp = math if isinstance(j, float) else np  # math is ~4x faster on the single env's floats
+    cols = [math.tanh(math.log1p(j0) / 8.0), xp.tanh(xp.log(j / j0) / 5.0)]
+    cols += [xp.tanh(0.5 * xp.log1p(terms[t])) for t in TERMS]
+    cols += list(extra)
+    if xp is math:
+        return cols
+    return np.column_stack(np.broadcast_arrays(*cols))
 
 
 def check_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
@@ -604,8 +605,8 @@ class UavSplineEnv(SplineEnvBase):
             full = p.full_knots(knots)
             c = p.fit(knots, full)
         else:
-            c = np.array(np.broadcast_to(entry.chord_control_points,
-                                         offsets.shape[:-2] + entry.chord_control_points.shape))
+            c0 = entry.chord_control_points
+            c = np.broadcast_to(c0, offsets.shape[:-2] + c0.shape).copy()
         if self._moves_points:
             step = action[..., q if self._moves_knots else 0 :].reshape(offsets.shape)
             offsets += step * self.max_offset_step_m
