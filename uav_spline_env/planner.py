@@ -1,7 +1,11 @@
 """Baseline Polyline: a deterministic raw global planner (3D grid A*) for one scenario.
 
 The planner returns a jagged, collision-free polyline from ``scenario.start`` to
-``scenario.goal``, the raw track that the smoothers start from. It works in five steps:
+``scenario.goal``, the raw track that the smoothers start from. When the straight segment
+from start to goal keeps ``buffer + margin_m`` from every obstacle (checked as the edges
+below), that segment, split by ``max_spacing_m``, is the track: the shortest path, which a
+grid can only approximate (a 20 m grid turned a clear 20 m hop into a 37 m zig-zag). It is
+decided before any cache is consulted. Otherwise the planner works in five steps:
 
 1. **Grid.** Cell centres of a regular grid of pitch ``resolution_m`` inside the airspace
    bounds. Each cell gets its clearance, the exact signed distance of its centre to the
@@ -180,6 +184,9 @@ def plan_path(scenario: Scenario, config: PlannerConfig = PlannerConfig()) -> np
     directory cannot be created, as ``<key>.npy`` in the disk-cache directory (written
     atomically).
     """
+    direct = _line_of_sight(scenario, config)
+    if direct is not None:
+        return direct
     if not config.use_cache:
         return _plan_uncached(scenario, config)
     key = cache_key(scenario, config)
@@ -839,6 +846,26 @@ def _plan_at(
     if path is None:
         return None
     return _thin(grid, path)
+
+
+def _line_of_sight(scenario: Scenario, config: PlannerConfig) -> np.ndarray | None:
+    """The straight track when start and goal see each other with the margin, else None.
+
+    Raises :class:`PlanningError` for a start or goal outside the bounds or the buffer.
+    """
+    start = np.asarray(scenario.start, dtype=float)
+    goal = np.asarray(scenario.goal, dtype=float)
+    c_start = _check_endpoint(scenario, "start", start)
+    c_goal = _check_endpoint(scenario, "goal", goal)
+    clear = _segments_safe(scenario.field, start[None], goal[None], np.array([c_start]),
+                           np.array([c_goal]), scenario.buffer + config.margin_m,
+                           config.edge_check_m)
+    if not clear[0]:
+        return None
+    result = densify(np.stack([start, goal]), config.max_spacing_m)
+    result[0], result[-1] = start, goal
+    logger.info("%s: start and goal in line of sight, %d waypoints", scenario.name, len(result))
+    return result
 
 
 def _plan_uncached(scenario: Scenario, config: PlannerConfig) -> np.ndarray:

@@ -115,6 +115,34 @@ def test_empty_airspace_endpoints_and_density():
     assert 20 <= len(path) <= 60
 
 
+def _tower_beside_the_line(clearance: float) -> Cylinder:
+    """A 5 m tower whose surface is ``clearance`` m from the START-GOAL line, mid-way."""
+    off = clearance + 5.0
+    h = np.hypot(GOAL[0] - START[0], GOAL[1] - START[1])
+    centre = (1000.0 - off * 1800.0 / h, 900.0 + off * 2000.0 / h)
+    return Cylinder(center=centre, radius=5.0, z=(0.0, 500.0))
+
+
+@pytest.mark.parametrize("goal", [GOAL, (0.0, 0.0, 40.0), (0.0, 0.0, 20.001)])
+def test_start_and_goal_in_line_of_sight_give_the_straight_track(goal):
+    # A tower 10 m beside the line: clear of buffer + margin, so no grid search (a 20 m grid
+    # made a 37 m zig-zag of a clear 20 m hop).
+    s = make([_tower_beside_the_line(10.0)] if goal == GOAL else [], goal=goal)
+    path = plan_path(s)
+    assert_valid(s, path)
+    d = np.asarray(goal) - np.asarray(START)
+    assert np.linalg.norm(np.diff(path, axis=0), axis=1).sum() == pytest.approx(np.linalg.norm(d))
+    assert np.abs(np.cross(path - np.asarray(START), d)).max() < 1e-9 * np.linalg.norm(d) ** 2
+
+
+def test_a_line_of_sight_grazing_the_margin_is_searched():
+    # The tower 5.3 m off the line: outside the buffer, inside buffer + margin (5.5 m).
+    s = make([_tower_beside_the_line(5.3)])
+    path = plan_path(s, NO_CACHE)
+    assert_valid(s, path)
+    assert np.abs(np.cross(path - np.asarray(START), np.subtract(GOAL, START))).max() > 1.0
+
+
 def test_paper_like_obstacles():
     s = make(
         [
