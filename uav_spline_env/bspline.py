@@ -405,6 +405,8 @@ def chord_knots(params: np.ndarray, n_control: int, degree: int = 3) -> np.ndarr
     With ``W`` data parameters ``params`` and ``n`` control points, ``d = W / (n - k)`` and
     ``u_j = (1 - a) params[i-1] + a params[i]`` with ``i = floor(j d)``, ``a = j d - i``, so each
     knot span holds about the same number of data points and knots follow the chord lengths.
+    With ``W <= n - k`` (no more points than knot spans) the knots are the parameters
+    interpolated at ``j (W - 1) / (n - k)``.
 
     Returns
     -------
@@ -414,10 +416,14 @@ def chord_knots(params: np.ndarray, n_control: int, degree: int = 3) -> np.ndarr
     W = len(params)
     q = n_control - degree - 1
     j = np.arange(1, q + 1)
-    pos = j * W / (n_control - degree)
-    # Fractional index into the parameters; the interpolation is eq. 9.69 and also covers
-    # W <= n (fewer points than control points), where eq. 9.69 would index out of range.
-    knots = np.interp(pos - 1.0, np.arange(W), params)
+    if W > q + 1:
+        # Fractional index into the parameters: eq. 9.69.
+        index = j * W / (n_control - degree) - 1.0
+    else:
+        # Too few points for eq. 9.69: its first indices would fall to 0 or below and pile
+        # knots onto params[0]. Spread them evenly over the points instead (2 points: uniform).
+        index = j * (W - 1) / (q + 1)
+    knots = np.interp(index, np.arange(W), params)
     return repair_knots(knots, min_knot_gap(q, 0.01))
 
 

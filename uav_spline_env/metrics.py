@@ -2,7 +2,8 @@
 
 Definitions (DESIGN.md): path length ``L`` (sum of segment lengths of the densely sampled
 curve); max curvature (``|C' x C''| / |C'|^3`` on the samples, its highest local maxima
-refined by a local zoom; Menger curvature at the vertices of a polyline); straightness ratio
+refined by a local zoom, and the tangent's turn rate where it reverses between samples;
+Menger curvature at the vertices of a polyline); straightness ratio
 ``L / |goal - start|``; min clearance (least exact signed distance to any obstacle, its lowest
 local minima refined by the same zoom); ``collision_free = min_clearance >= buffer``; and max
 speed / acceleration when the curve is flown with ``t = u T``, ``T = L / v_cruise``.
@@ -94,6 +95,7 @@ def compute_metrics(scenario: Scenario, spline: Spline, limits: UavLimits) -> Me
         max_kappa = -_refined_min(
             lambda t: -_kappa(*evaluate_batch(knots, c, t, k, 2)[1:]), u, -_kappa(V, A)
         )
+        max_kappa = max(max_kappa, _reversal_curvature(X, V, sp))
         max_speed = float(sp.max() / T)
         max_accel = float(np.sqrt(np.einsum("ij,ij->i", A, A).max()) / T**2)
     clearance = _min_clearance(scenario, spline, u, X, V, chords)
@@ -118,6 +120,25 @@ def _kappa(V: np.ndarray, A: np.ndarray) -> np.ndarray:
     AA = np.einsum("...i,...i->...", A, A)
     num = np.sqrt(np.maximum(VV * AA - VA * VA, 0.0))
     return np.divide(num, VV * np.sqrt(VV), out=np.zeros_like(VV), where=VV > 1e-24)
+
+
+def _reversal_curvature(X: np.ndarray, V: np.ndarray, speed: np.ndarray) -> float:
+    """Turn rate where the tangent turns by more than 90 degrees between samples, 1/m (else 0).
+
+    A stop-and-reverse along a straight line has ``C' x C'' = 0``, so the curvature formula
+    sees nothing there, however sharp the cusp. The tangent's turn ``theta`` between
+    neighbouring moving samples, over their chord, does: ``theta / chord`` (a smooth curve
+    turns that fast only with a radius under about a sample spacing).
+    """
+    moving = speed > 1e-12 * speed.max(initial=0.0)
+    Vm, Xm, sm = V[moving], X[moving], speed[moving]
+    cos = np.einsum("ij,ij->i", Vm[:-1], Vm[1:]) / (sm[:-1] * sm[1:])
+    sharp = cos < 0.0
+    if not sharp.any():
+        return 0.0
+    theta = np.arccos(np.clip(cos[sharp], -1.0, 1.0))
+    chord = np.linalg.norm(Xm[1:][sharp] - Xm[:-1][sharp], axis=1)
+    return float((theta / np.maximum(chord, 1e-12)).max())
 
 
 def _refined_min(fn, u: np.ndarray, values: np.ndarray) -> float:

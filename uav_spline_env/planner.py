@@ -791,9 +791,12 @@ def _check_endpoint(scenario: Scenario, label: str, point: np.ndarray) -> float:
         )
     clearance = float(scenario.signed_distance(point))
     if clearance < scenario.buffer + _EPS:
+        # A point exactly on the buffer is valid (collision-free), but no certified segment
+        # can leave it: the planner needs a little room.
         raise PlanningError(
-            f"{scenario.name}: {label} {tuple(point.tolist())} has clearance {clearance:.3f} m "
-            f"< buffer {scenario.buffer:g} m"
+            f"{scenario.name}: {label} {tuple(point.tolist())} has clearance {clearance:.6g} m, "
+            f"not more than the buffer ({scenario.buffer:g} m): the planner needs start and "
+            "goal strictly outside it (move it, or give the raw track as waypoints)"
         )
     return clearance
 
@@ -902,10 +905,13 @@ def _plan_uncached(scenario: Scenario, config: PlannerConfig) -> np.ndarray:
         return result
     if not tried:
         raise PlanningError(f"{scenario.name}: no grid fits max_cells={config.max_cells}")
+    gap = 2.0 * (scenario.buffer + config.margin_m) + tried[-1]
     raise PlanningError(
         f"{scenario.name}: no collision-free path from start to goal at resolution "
         f"{tried[0]:g} m "
-        f"(retried down to {tried[-1]:g} m; start or goal enclosed?)"
+        f"(retried down to {tried[-1]:g} m): start or goal enclosed, or every gap narrower than "
+        f"about 2 x (buffer + margin) + pitch = {gap:g} m (give the raw track as waypoints, or "
+        "plan with a finer PlannerConfig.min_resolution_m)"
     )
 
 

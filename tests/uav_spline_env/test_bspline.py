@@ -197,3 +197,16 @@ def test_knot_rules():
         i = int(j * d)
         a = j * d - i
         assert k[j - 1] == pytest.approx((1 - a) * u[i - 1] + a * u[i])
+
+
+@pytest.mark.parametrize("W", [2, 3, 7, 11])
+def test_chord_knots_of_few_points_spread_over_them(W):
+    # No more points than knot spans (11 for 14 control points): eq. 9.69 would pile the
+    # first knots onto 0 (2 points gave five knots within 0.05 of it and a 1e7 J on a line).
+    u = np.linspace(0, 1, W) ** 2
+    k = chord_knots(u, 14)
+    expected = np.interp(np.arange(1, 11) * (W - 1) / 11, np.arange(W), u)
+    np.testing.assert_allclose(k, expected)
+    if W == 2:
+        np.testing.assert_allclose(k, uniform_knots(14))
+    assert np.diff(np.r_[0.0, k, 1.0]).min() > 0.005

@@ -4,8 +4,11 @@ import numpy as np
 import pytest
 from scipy.interpolate import BSpline
 
+from uav_spline_env.bspline import Spline, clamp
+from uav_spline_env.config import UavLimits
 from uav_spline_env.evaluation import evaluate
-from uav_spline_env.metrics import METRIC_SAMPLES, compute_metrics
+from uav_spline_env.metrics import METRIC_SAMPLES, _reversal_curvature, compute_metrics
+from uav_spline_env.world import Scenario
 
 
 def _independent(scenario, spline, n=50_001):
@@ -100,3 +103,25 @@ def test_a_dip_between_samples_is_found_behind_many_closer_samples():
     m = compute_metrics(scenario, line, UavLimits())
     assert m.min_clearance_m == pytest.approx(4.5, abs=1e-6)
     assert not m.collision_free
+
+
+@pytest.mark.parametrize("off_line_m", [0.0, 1e-3])
+def test_a_stop_and_reverse_on_a_straight_line_is_a_cusp(off_line_m):
+    # Collinear control points out to x = 800 and back: the curve stops and reverses, where
+    # C' x C'' = 0 (exactly so on the line), yet the cusp must show as a huge curvature.
+    sc = Scenario("reverse", ((0, 1000), (0, 400), (0, 100)), (0, 200, 50), (1000, 200, 50))
+    x = np.array([0.0, 300.0, 600.0, 800.0, 800.0, 500.0, 200.0, 200.0, 600.0, 1000.0])
+    c = np.column_stack([x, np.full_like(x, 200.0), np.full_like(x, 50.0)])
+    c[4:6, 1] += off_line_m
+    spline = Spline(clamp(np.linspace(0, 1, len(x) - 2)[1:-1]), c, 3)
+    vx = BSpline(spline.knots, c, 3)(np.linspace(0, 1, 20_001), 1)[:, 0]
+    assert (np.diff(np.sign(vx[np.abs(vx) > 0])) != 0).sum() == 2  # two reversals
+    m = compute_metrics(sc, spline, UavLimits())
+    assert m.max_curvature_per_m > 100.0
+
+
+def test_a_smooth_curve_has_no_reversal_curvature(paper_problem):
+    spline = paper_problem.spline_from_knots(paper_problem.chord_knots())
+    u = np.union1d(np.linspace(0, 1, METRIC_SAMPLES), spline.knots)
+    X, V = (BSpline(spline.knots, spline.control_points, 3)(u, nu) for nu in (0, 1))
+    assert _reversal_curvature(X, V, np.linalg.norm(V, axis=1)) == 0.0
