@@ -381,15 +381,21 @@ def greedy_solver(**options: Any) -> PPOSolver:
 
 
 @dataclass(frozen=True)
-class PPORefineSolver:
-    """The policy's knots, then curvature-aware refinement (safe first, then lowest J)."""
+class _PolicyGuided:
+    """What the solvers that start from ``ppo``'s knots share: that placer, and its policy's
+    control-point count and fingerprint.
 
-    name: str = "ppo+refine"
+    Parameters
+    ----------
+    name : str
+    model_dir : str, optional
+        Policy folder (default :data:`DEFAULT_POLICY_DIR`).
+    samples, temperature : int, float
+        ``ppo``'s sampling (defaults :data:`DEFAULT_SAMPLES`, :data:`DEFAULT_TEMPERATURE`).
+    """
+
+    name: str = ""
     model_dir: str | None = None
-    config: RefineConfig = field(default_factory=RefineConfig)
-    include_chord: bool = True
-    growth: float = ESCALATION_GROWTH
-    max_growth: int = ESCALATION_STEPS
     samples: int = DEFAULT_SAMPLES
     temperature: float = DEFAULT_TEMPERATURE
     placer: PPOSolver = field(init=False, repr=False, compare=False)
@@ -408,6 +414,17 @@ class PPORefineSolver:
     def fingerprint(self) -> str:
         """Digest of the policy's files (see :class:`agents.solver.Solver`)."""
         return self.placer.fingerprint
+
+
+@dataclass(frozen=True)
+class PPORefineSolver(_PolicyGuided):
+    """The policy's knots, then curvature-aware refinement (safe first, then lowest J)."""
+
+    name: str = "ppo+refine"
+    config: RefineConfig = field(default_factory=RefineConfig)
+    include_chord: bool = True
+    growth: float = ESCALATION_GROWTH
+    max_growth: int = ESCALATION_STEPS
 
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
@@ -437,30 +454,11 @@ class PPORefineSolver:
 
 
 @dataclass(frozen=True)
-class PPOGASolver:
+class PPOGASolver(_PolicyGuided):
     """PPO-guided knot search: the policy's knots seed a short GA."""
 
     name: str = "ppo+ga"
-    model_dir: str | None = None
     ga: GAConfig = GUIDED_GA
-    samples: int = DEFAULT_SAMPLES
-    temperature: float = DEFAULT_TEMPERATURE
-    placer: PPOSolver = field(init=False, repr=False, compare=False)
-
-    def __post_init__(self) -> None:
-        placer = PPOSolver(model_dir=self.model_dir, samples=self.samples,
-                           temperature=self.temperature)
-        object.__setattr__(self, "placer", placer)
-
-    @property
-    def n_control(self) -> int:
-        """Control points the policy places knots for (problems must have as many)."""
-        return self.placer.n_control
-
-    @property
-    def fingerprint(self) -> str:
-        """Digest of the policy's files (see :class:`agents.solver.Solver`)."""
-        return self.placer.fingerprint
 
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
