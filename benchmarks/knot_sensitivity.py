@@ -13,7 +13,10 @@ the scenarios of J / J(ga):
 Then the shipped policy for comparison: its mean action's RMS distance from the GA's action
 (the free additive constant removed; the same for the chord-length knots), its greedy and
 best-of-48 J / J(ga), and how far a second GA seed lands from the first (the optimum's
-reproducibility).
+reproducibility). Last, whether a local search closes the gap from ``ppo``'s best draw: a
+compass (pattern) search in action space — every coordinate moved by ``+-delta`` in one
+batched call, the best move taken, ``delta`` halved when none improves — for a budget of
+``LOCAL_BUDGETS`` more J evaluations.
 
 Run: ``python benchmarks/knot_sensitivity.py [--n-test 24] [--draws 48]``
 """
@@ -39,6 +42,28 @@ from uav_spline_env.problem import Problem
 from uav_spline_env.scenarios import bank
 
 SIGMAS = (0.02, 0.05, 0.07, 0.1, 0.15, 0.2, 0.35)
+#: J evaluations of the local search after ``ppo``'s draws.
+LOCAL_BUDGETS = (48, 96, 192)
+
+
+def compass_search(cost, a0: np.ndarray, j0: float, budget: int, delta: float = 0.1):
+    """Lowest J found by a compass search from action ``a0`` within ``budget`` evaluations.
+
+    ``cost`` maps a batch of actions ``(P, A)`` to their J ``(P,)``.
+    """
+    a, j, used, n = a0.copy(), j0, 0, a0.size
+    while used + 2 * n <= budget and delta > 1e-3:
+        cand = np.repeat(a[None], 2 * n, axis=0)
+        cand[np.arange(n), np.arange(n)] += delta
+        cand[n + np.arange(n), np.arange(n)] -= delta
+        js = cost(np.clip(cand, -1.0, 1.0))
+        used += 2 * n
+        i = int(np.argmin(js))
+        if js[i] < j:
+            a, j = cand[i], float(js[i])
+        else:
+            delta *= 0.5
+    return j
 
 
 def centred_rms(a: np.ndarray, b: np.ndarray) -> float:
@@ -60,6 +85,7 @@ def main() -> None:
     best = {s: [] for s in SIGMAS}
     rows: dict[str, list[float]] = {
         "rms": [], "chord rms": [], "greedy": [], "ppo": [], "ga seed 1": []}
+    local: dict[int, list[float]] = {b: [] for b in LOCAL_BUDGETS}
     for sc in bank("test", args.n_test):
         p = Problem.from_scenario(sc)
         ga = run_ga(p, rng=0)
@@ -79,7 +105,16 @@ def main() -> None:
         greedy = knots_from_action(p, np.clip(mean, -1.0, 1.0), policy.alpha, entry.chord_knots)
         rows["greedy"].append(float(p.cost_of_knots(greedy)[0].total[0]) / j_ga)
         knots, _ = ppo.best_knots(p, np.random.default_rng(0))
-        rows["ppo"].append(float(p.cost_of_knots(knots)[0].total[0]) / j_ga)
+        j_ppo = float(p.cost_of_knots(knots)[0].total[0])
+        rows["ppo"].append(j_ppo / j_ga)
+
+        def cost(actions, p=p, entry=entry):
+            return p.cost_of_knots(knots_from_action(p, actions, policy.alpha,
+                                                     entry.chord_knots))[0].total
+
+        start = action_from_knots(p, knots, policy.alpha, entry.chord_knots)
+        for b in LOCAL_BUDGETS:
+            local[b].append(compass_search(cost, start, j_ppo, b) / j_ga)
         rows["ga seed 1"].append(run_ga(p, rng=1).best_cost / j_ga)
 
     n = args.n_test
@@ -97,6 +132,9 @@ def main() -> None:
           "from the GA's")
     print(f"GA seed 1 / GA seed 0: median {np.median(rows['ga seed 1']):.3f}, "
           f"75th percentile {np.percentile(rows['ga seed 1'], 75):.3f}")
+    print("compass search from ppo's best draw: " + ", ".join(
+        f"+{b} evaluations {np.median(local[b]):.2f}" for b in LOCAL_BUDGETS)
+        + " (median J / J_ga)")
 
 
 if __name__ == "__main__":
