@@ -142,7 +142,8 @@ def _scenario_sources(spec: str) -> list[tuple[Scenario, str]]:
     if path.is_dir():
         files = sorted(path.glob("*.json"))
         if not files:
-            raise InputError(f"--scenarios: no *.json scenario files in {spec}")
+            shadow = f" (the folder shadows the suite {spec!r})" if spec in SUITES else ""
+            raise InputError(f"--scenarios: no *.json scenario files in {spec}{shadow}")
         pairs = [(load_scenario(f), str(f)) for f in files]
     elif path.is_file():
         pairs = [(load_scenario(path), str(path))]
