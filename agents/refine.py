@@ -261,6 +261,7 @@ def refine(problem: Problem, spline: Spline, config: RefineConfig | None = None)
                                          weights=replace(weights, obstacle=w_obs)))
         if cfg.local_iter > 0:
             bad = violating_samples(prob, knots, c)
+            evaluations += 1
             touch = np.abs(mats[0][bad]).sum(axis=0) > 0 if bad.any() else np.zeros(n, bool)
             local = interior[touch[1:-1]]
             if 0 < len(local) < len(interior):
@@ -380,7 +381,8 @@ class ChordRefineSolver:
 
     With ``max_growth > 0``, a refined curve that is not safe is tried again with more
     control points (:func:`escalation`; the returned spline then has more than
-    ``problem.n_control``). Off by default: the baseline keeps the problem's control points and
+    ``problem.n_control``; if no level is safe, the lowest-J one is returned, as by the other
+    escalating solvers). Off by default: the baseline keeps the problem's control points and
     reports a failure as such.
 
     Parameters

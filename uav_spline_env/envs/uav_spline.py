@@ -117,7 +117,10 @@ def global_features(
     cols += list(extra)
     if xp is math:
         return cols
-    return np.column_stack(np.broadcast_arrays(*cols))
+    out = np.empty((len(j), len(cols)))
+    for i, col in enumerate(cols):  # column by column: column_stack costs twice as much
+        out[:, i] = col
+    return out
 
 
 def check_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
@@ -606,7 +609,7 @@ class UavSplineEnv(SplineEnvBase):
             c = p.fit(knots, full)
         else:
             c0 = entry.chord_control_points
-            c = np.broadcast_to(c0, offsets.shape[:-2] + c0.shape).copy()
+            c = np.repeat(c0[None], len(offsets), axis=0) if offsets.ndim == 3 else c0.copy()
         if self._moves_points:
             step = action[..., q if self._moves_knots else 0 :].reshape(offsets.shape)
             offsets += step * self.max_offset_step_m
