@@ -119,7 +119,8 @@ def check(scenario: Scenario, path: Path) -> list[str]:
     problems = []
     if abs(m.length_m / length - 1.0) > 1e-3:
         problems.append(f"length {m.length_m:.2f} vs {length:.2f}")
-    if abs(m.max_curvature_per_m / kappa.max() - 1.0) > 0.02:
+    # 2 %, or 1e-9 1/m for a straight curve (rounding noise: a 1e9 m radius).
+    if abs(m.max_curvature_per_m - kappa.max()) > 0.02 * kappa.max() + 1e-9:
         problems.append(f"max curvature {m.max_curvature_per_m:.5g} vs {kappa.max():.5g}")
     if np.isfinite(clearance) and abs(m.min_clearance_m - clearance) > 0.05:
         problems.append(f"min clearance {m.min_clearance_m:.3f} vs {clearance:.3f}")
