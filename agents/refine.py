@@ -302,8 +302,9 @@ def refine(problem: Problem, spline: Spline, config: RefineConfig | None = None)
 #: Control-point growth per escalation step, and the steps at most, of the solvers that
 #: escalate (``ga+refine``, ``ppo+refine``): 14 -> 21 -> 32 -> 48 -> 72 -> 108 -> 162
 #: control points, capped at the raw waypoints' count. A slalom of four walls with 26 m gaps
-#: needs 48 with chord-length knots, one of six walls with 28 m gaps 108. The levels are
-#: tried only while no safe curve is found, so easier scenarios never pay for them.
+#: needs 32 with chord-length knots; one of six walls with 28 m gaps 32 for ``ga+refine``, 72
+#: for ``ppo+refine``. The levels are tried only while no safe curve is found, so easier
+#: scenarios never pay for them.
 ESCALATION_GROWTH = 1.5
 ESCALATION_STEPS = 6
 

@@ -76,8 +76,13 @@ class CostConfig:
     limits : UavLimits
         Default ``UavLimits()``.
     n_samples : int
-        Parameter samples (uniform in u, trapezoidal weights) used by J (default 256).
-        Metrics use a denser grid (see :mod:`uav_spline_env.metrics`).
+        Parameter samples (uniform in u, trapezoidal weights) used by J, at least (default
+        256). Metrics use a denser grid (see :mod:`uav_spline_env.metrics`).
+    samples_per_span : int
+        J takes at least this many samples per knot span (default 16), so a spline with
+        many control points (an escalated one: up to 162) is not scored between its samples:
+        ``max(n_samples, samples_per_span * (n_control - degree))``; 14 control points keep
+        256.
     data_scale_m : float
         Deviation that costs 1 in the data term (RMS distance to the raw waypoints), m
         (default 10).
@@ -95,6 +100,7 @@ class CostConfig:
     weights: CostWeights = field(default_factory=CostWeights)
     limits: UavLimits = field(default_factory=UavLimits)
     n_samples: int = 256
+    samples_per_span: int = 16
     data_scale_m: float = 10.0
     curvature_scale_per_m: float = 0.003
     clearance_margin_m: float = 10.0

@@ -74,7 +74,8 @@ class Problem:
         object.__setattr__(self, "params", params)
         raw = float(np.linalg.norm(np.diff(wp, axis=0), axis=1).sum())
         object.__setattr__(self, "raw_length_m", max(raw, 1e-9))
-        S = self.cost_config.n_samples
+        spans = self.spline.n_control - self.spline.degree
+        S = max(self.cost_config.n_samples, self.cost_config.samples_per_span * spans)
         u = np.linspace(0.0, 1.0, S)
         w = np.full(S, 1.0 / (S - 1))
         w[[0, -1]] *= 0.5

@@ -129,8 +129,9 @@ def test_chord_refine_solver(problem):
 
 
 def test_default_escalation_finds_a_safe_curve_through_a_tight_slalom():
-    # Four 40 m walls, each with a 26 m gap at alternate ends: 14, 21 and 32 control points
-    # cannot thread them with chord-length knots; 48 (the third step) can.
+    # Four 40 m walls, each with a 26 m gap at alternate ends: 14 and 21 control points
+    # cannot thread them with chord-length knots; 32 (the second step) can. (With J's 256
+    # samples fixed, 8 a span at 32, it took 48.)
     walls = []
     for x, (lo, hi) in zip((400.0, 800.0, 1200.0, 1600.0),
                            ((1700.0, 1726.0), (200.0, 226.0)) * 2, strict=True):
@@ -142,6 +143,6 @@ def test_default_escalation_finds_a_safe_curve_through_a_tight_slalom():
     assert levels[:4] == [14, 21, 32, 48] and levels[-1] <= len(problem.waypoints)
     sol = ChordRefineSolver(max_growth=ESCALATION_STEPS).solve(problem, seed=0)
     assert sol.evaluation.collision_free and sol.evaluation.metrics.inside_bounds
-    assert len(sol.spline.control_points) == 48
-    assert ChordRefineSolver(max_growth=2).solve(problem, seed=0).evaluation.collision_free \
+    assert len(sol.spline.control_points) == 32
+    assert ChordRefineSolver(max_growth=1).solve(problem, seed=0).evaluation.collision_free \
         is False

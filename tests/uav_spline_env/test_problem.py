@@ -71,7 +71,8 @@ def test_coincident_waypoints_get_uniform_parameters():
 
 @pytest.mark.parametrize("n_samples", [256, 33])
 def test_cost_samples_are_a_trapezoidal_rule(n_samples):
-    pb = Problem(wall_gap(), _track(), cost_config=CostConfig(n_samples=n_samples))
+    cfg = CostConfig(n_samples=n_samples, samples_per_span=0)
+    pb = Problem(wall_gap(), _track(), cost_config=cfg)
     u = pb.sample_params
     np.testing.assert_allclose(u, np.linspace(0, 1, n_samples))
     assert pb.sample_weights.sum() == pytest.approx(1.0, rel=1e-12)
@@ -207,8 +208,16 @@ def test_file_track_that_already_has_its_ends_is_kept():
     np.testing.assert_array_equal(pb.waypoints[0], sc.start)
 
 
+@pytest.mark.parametrize(("n_control", "expected"), [(14, 256), (19, 256), (21, 288), (162, 2544)])
+def test_cost_samples_grow_with_the_knot_spans(n_control, expected):
+    # At least 16 samples per knot span, so an escalated spline is not scored between them.
+    pb = Problem(wall_gap(), _track(), spline=SplineConfig(n_control=n_control))
+    assert len(pb.sample_params) == expected
+    assert len(np.unique(pb.full_knots(pb.uniform_knots()))) - 1 == n_control - 3
+
+
 def test_from_scenario_passes_the_settings_on():
-    spline, cfg = SplineConfig(n_control=9), CostConfig(n_samples=64)
+    spline, cfg = SplineConfig(n_control=9), CostConfig(n_samples=64, samples_per_span=0)
     pb = Problem.from_scenario(wall_gap(), spline=spline, cost_config=cfg)
     assert pb.spline == spline and pb.cost_config == cfg
     assert pb.fit(pb.chord_knots()).shape == (9, 3) and len(pb.sample_params) == 64
