@@ -7,7 +7,7 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-__all__ = ["sigint_ignored", "sigterm_as_interrupt"]
+__all__ = ["ignore_stop_signals", "sigint_ignored", "sigterm_as_interrupt", "stop_workers"]
 
 
 def _raise_interrupt(signum, frame):  # noqa: ARG001 - signal handler signature
@@ -48,3 +48,36 @@ def sigint_ignored() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGINT, old)
+
+
+def ignore_stop_signals(env):
+    """Make the current process (a ``SubprocVecEnv`` worker) ignore SIGINT and SIGTERM.
+
+    Used as ``make_vec_env``'s ``wrapper_class``, so it runs in each worker as its env is
+    built, and returns ``env`` unchanged. A Ctrl-C reaches the whole process group; a worker
+    that died of it made the trainer's checkpoint-and-close fail with ``EOFError`` or
+    ``BrokenPipeError``. The trainer handles the stop and then closes its workers.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    return env
+
+
+def stop_workers(venv) -> None:
+    """Kill the worker processes of a ``SubprocVecEnv`` (inside any wrappers) at once.
+
+    After an interrupt, a graceful ``close()`` can deadlock: the interrupt may have come
+    between two workers' replies to a step, and ``close()`` then waits for a reply that was
+    already read. Does nothing for in-process vector envs; ``close()`` afterwards is a no-op.
+    """
+    inner = getattr(venv, "unwrapped", venv)
+    processes = getattr(inner, "processes", None)
+    if not processes or getattr(inner, "closed", False):
+        return
+    for proc in processes:
+        proc.kill()  # not terminate(): the workers ignore SIGTERM (ignore_stop_signals)
+    for proc in processes:
+        proc.join()
+    for remote in getattr(inner, "remotes", ()):
+        remote.close()
+    inner.closed = True

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import functools
 import json
 import logging
 import platform
@@ -27,7 +28,7 @@ from typing import Any
 
 from training.arguments import positive_int, seed_int
 from training.errors import InputError, check_output
-from training.interrupts import sigterm_as_interrupt
+from training.interrupts import ignore_stop_signals, sigterm_as_interrupt, stop_workers
 
 __all__ = ["TrainConfig", "add_arguments", "latest_checkpoint", "load_hyperparams", "run", "train"]
 
@@ -186,6 +187,9 @@ def _make_envs(cfg: TrainConfig, hp: dict[str, Any], split: str, n_envs: int, se
         kwargs["bank_size"] = cfg.eval_episodes
         wrapper = CycleBank
     vec_cls = SubprocVecEnv if n_envs > 1 and cfg.vec_env == "subproc" else DummyVecEnv
+    if vec_cls is SubprocVecEnv:
+        # Stops are the trainer's to handle (checkpoint, then close the workers).
+        wrapper = functools.partial(_in_worker, wrapper)
     return make_vec_env(
         f"uav_spline_env:{cfg.env_id}",
         n_envs=n_envs,
@@ -194,6 +198,12 @@ def _make_envs(cfg: TrainConfig, hp: dict[str, Any], split: str, n_envs: int, se
         vec_env_cls=vec_cls,
         wrapper_class=wrapper,
     )
+
+
+def _in_worker(wrapper, env):
+    """A ``SubprocVecEnv`` worker's env: stop signals ignored, then ``wrapper`` if any."""
+    env = ignore_stop_signals(env)
+    return wrapper(env) if wrapper is not None else env
 
 
 def train(cfg: TrainConfig, resume: bool = False) -> Path:
@@ -320,6 +330,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     )
 
     t0 = time.perf_counter()
+    interrupted = False
     try:
         with sigterm_as_interrupt():
             model.learn(
@@ -330,6 +341,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
                 progress_bar=cfg.progress_bar,
             )
     except KeyboardInterrupt:
+        interrupted = True
         _save_checkpoint(model, venv, out / "checkpoints")
         logger.warning("interrupted at %d steps; checkpoint saved, continue with --resume",
                        model.num_timesteps)
@@ -342,6 +354,8 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
             wall,
             (model.num_timesteps - done) / max(wall, 1e-9),
         )
+        if interrupted:
+            stop_workers(venv)
         venv.close()
         eval_env.close()
     _save_final(model, venv, out)

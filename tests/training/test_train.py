@@ -174,3 +174,46 @@ def test_sac_policy_trains_and_evaluates(tmp_path: Path, env_id, capsys):
     obs = np.zeros(int(np.prod(policy.model.observation_space.shape)), dtype=np.float32)
     action = policy.deterministic_action(obs)
     assert np.all(np.abs(action) <= 1.0)
+
+
+@pytest.mark.parametrize("to_group", [True, False], ids=["sigint-to-group", "sigterm-to-trainer"])
+def test_a_stopped_run_saves_a_checkpoint_and_exits_cleanly(tmp_path: Path, to_group):
+    """Ctrl-C reaches the trainer and its SubprocVecEnv workers; SIGTERM (a scheduler) the
+    trainer alone. Either way: a checkpoint, exit 130, and no worker left behind."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "training.cli", "train", "--algo", "ppo", "--env",
+           "UavSplinePlace-v0", "--timesteps", "1000000", "--n-envs", "2", "--no-progress",
+           "--checkpoint-freq", "100000000", "--out", str(out)]
+    # Default SIGINT in the child, whatever this test process inherited (see test_compare).
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    t0 = time.monotonic()
+    while not list(out.glob("tb/*/events*")) and time.monotonic() < t0 + 120:
+        time.sleep(0.1)  # TensorBoard's file appears when learn() starts
+    time.sleep(1.0)
+    if to_group:
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        os.kill(proc.pid, signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err[-600:]
+    assert "Traceback" not in err and "internal error" not in err, err[-600:]
+    deadline = time.monotonic() + 15  # the workers (and multiprocessing's helpers) go too
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        pytest.fail("processes of the run outlived it")
+    ckpt = sorted(out.glob("checkpoints/model_*_steps.zip"))
+    assert ckpt and (out / "checkpoints" / ckpt[-1].name.replace(
+        "model_", "model_vecnormalize_").replace(".zip", ".pkl")).exists()
