@@ -39,6 +39,7 @@ from agents.refine import (
     ESCALATION_STEPS,
     RefineConfig,
     RefineResult,
+    best_of,
     better,
     escalate,
     refine,
@@ -510,9 +511,7 @@ class GARefineSolver:
                 starts.append(chord)
         results = [refine(problem, problem.spline_from_knots(x), self.refine) for x in starts]
         evaluations = res.evaluations + len(starts) + sum(r.evaluations for r in results)
-        best = results[0]
-        for r in results[1:]:
-            best = r if better(r, best) else best
+        best = best_of(results)
         history.append(best.cost)
         for _ in range(self.polish_rounds):
             base = best.spline.interior_knots

@@ -44,7 +44,7 @@ from agents.refine import (
     ESCALATION_STEPS,
     Attempt,
     RefineConfig,
-    better,
+    best_of,
     escalate,
     refine,
 )
@@ -440,9 +440,7 @@ class PPORefineSolver(_PolicyGuided):
                 starts.append(problem.chord_knots())
             results = [refine(problem, problem.spline_from_knots(k), self.config)
                        for k in starts]
-            best = results[0]
-            for r in results[1:]:
-                best = r if better(r, best) else best
+            best = best_of(results)
             return best, best.history, scored + len(starts) - 1 + sum(r.evaluations
                                                                       for r in results)
 

@@ -50,6 +50,7 @@ __all__ = [
     "ChordRefineSolver",
     "RefineConfig",
     "RefineResult",
+    "best_of",
     "escalate",
     "escalation",
     "refine",
@@ -128,6 +129,11 @@ class RefineResult:
 def better(a: RefineResult, b: RefineResult) -> bool:
     """Safe (collision-free, inside the airspace) beats unsafe; then lower J."""
     return (a.safe, -a.cost) > (b.safe, -b.cost)
+
+
+def best_of(results: Sequence[RefineResult]) -> RefineResult:
+    """The best of ``results`` by :func:`better` (the first of equals)."""
+    return max(results, key=lambda r: (r.safe, -r.cost))
 
 
 def violating_samples(problem: Problem, knots: np.ndarray, c: np.ndarray) -> np.ndarray:

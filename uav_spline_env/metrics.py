@@ -80,6 +80,7 @@ def compute_metrics(scenario: Scenario, spline: Spline, limits: UavLimits) -> Me
     length = float(chords.sum())
     direct = float(np.linalg.norm(np.subtract(scenario.goal, scenario.start)))
     T = length / limits.v_cruise_mps if length > 0 else 1.0
+    sp = np.sqrt(np.einsum("ij,ij->i", V, V))
     if k == 1:
         verts = spline.control_points
         kappa = menger_curvature(verts)
@@ -88,7 +89,6 @@ def compute_metrics(scenario: Scenario, spline: Spline, limits: UavLimits) -> Me
         # A polyline turns instantly; report the centripetal demand at cruise speed.
         max_accel = float(limits.v_cruise_mps**2 * max_kappa)
     else:
-        sp = np.sqrt(np.einsum("ij,ij->i", V, V))
         knots, c = spline.knots, spline.control_points
         # Refined like the clearance: a near-stall of the parametrisation can hide a sharp
         # hook between samples.
@@ -98,7 +98,7 @@ def compute_metrics(scenario: Scenario, spline: Spline, limits: UavLimits) -> Me
         max_kappa = max(max_kappa, _reversal_curvature(X, V, sp))
         max_speed = float(sp.max() / T)
         max_accel = float(np.sqrt(np.einsum("ij,ij->i", A, A).max()) / T**2)
-    clearance = _min_clearance(scenario, spline, u, X, V, chords)
+    clearance = _min_clearance(scenario, spline, u, X, sp, chords)
     inside = bool(scenario.bounds_distance(X).min() >= -1e-9)
     return Metrics(
         length_m=length,
@@ -177,7 +177,7 @@ def _min_clearance(
     spline: Spline,
     u: np.ndarray,
     X: np.ndarray,
-    V: np.ndarray,
+    speed: np.ndarray,
     chords: np.ndarray,
 ) -> float:
     """Least clearance along the curve: dense samples, then every gap between two samples
@@ -208,7 +208,6 @@ def _min_clearance(
         measure = scenario.signed_distance
         d = measure(X)
     best = float(d.min())
-    speed = np.sqrt(np.einsum("ij,ij->i", V, V))
     arc = 1.1 * np.maximum(chords, np.diff(u) * np.maximum(speed[:-1], speed[1:]))
     dc = np.minimum(d, cap)  # beyond the band's reach only ``reach`` is known to hold
     gaps = np.nonzero(0.5 * (dc[:-1] + dc[1:] - arc) < best)[0]

@@ -184,11 +184,12 @@ def plan_path(scenario: Scenario, config: PlannerConfig = PlannerConfig()) -> np
     directory cannot be created, as ``<key>.npy`` in the disk-cache directory (written
     atomically).
     """
-    direct = _line_of_sight(scenario, config)
+    ends = _endpoints(scenario)
+    direct = _line_of_sight(scenario, config, ends)
     if direct is not None:
         return direct
     if not config.use_cache:
-        return _plan_uncached(scenario, config)
+        return _plan_uncached(scenario, config, ends)
     key = cache_key(scenario, config)
     hit = _MEMORY_CACHE.get(key)
     if hit is not None:
@@ -207,7 +208,7 @@ def plan_path(scenario: Scenario, config: PlannerConfig = PlannerConfig()) -> np
         logger.debug("plan cache hit (packaged) for %s", scenario.name)
         _MEMORY_CACHE[key] = hit
         return hit.copy()
-    result = _plan_uncached(scenario, config)
+    result = _plan_uncached(scenario, config, ends)
     _MEMORY_CACHE[key] = result.copy()
     if path is not None:
         _store_cached(path, result)
@@ -851,15 +852,24 @@ def _plan_at(
     return _thin(grid, path)
 
 
-def _line_of_sight(scenario: Scenario, config: PlannerConfig) -> np.ndarray | None:
-    """The straight track when start and goal see each other with the margin, else None.
+#: Start, goal (m) and their clearances (m), checked by :func:`_endpoints`.
+Endpoints = tuple[np.ndarray, np.ndarray, float, float]
 
-    Raises :class:`PlanningError` for a start or goal outside the bounds or the buffer.
-    """
+
+def _endpoints(scenario: Scenario) -> Endpoints:
+    """Start, goal and their clearances; :class:`PlanningError` for a start or goal outside
+    the bounds or the buffer."""
     start = np.asarray(scenario.start, dtype=float)
     goal = np.asarray(scenario.goal, dtype=float)
-    c_start = _check_endpoint(scenario, "start", start)
-    c_goal = _check_endpoint(scenario, "goal", goal)
+    return start, goal, _check_endpoint(scenario, "start", start), _check_endpoint(
+        scenario, "goal", goal)
+
+
+def _line_of_sight(
+    scenario: Scenario, config: PlannerConfig, ends: Endpoints
+) -> np.ndarray | None:
+    """The straight track when start and goal see each other with the margin, else None."""
+    start, goal, c_start, c_goal = ends
     clear = _segments_safe(scenario.field, start[None], goal[None], np.array([c_start]),
                            np.array([c_goal]), scenario.buffer + config.margin_m,
                            config.edge_check_m)
@@ -871,12 +881,9 @@ def _line_of_sight(scenario: Scenario, config: PlannerConfig) -> np.ndarray | No
     return result
 
 
-def _plan_uncached(scenario: Scenario, config: PlannerConfig) -> np.ndarray:
+def _plan_uncached(scenario: Scenario, config: PlannerConfig, ends: Endpoints) -> np.ndarray:
     t0 = time.perf_counter()
-    start = np.asarray(scenario.start, dtype=float)
-    goal = np.asarray(scenario.goal, dtype=float)
-    c_start = _check_endpoint(scenario, "start", start)
-    c_goal = _check_endpoint(scenario, "goal", goal)
+    start, goal, c_start, c_goal = ends
     tried = []
     for pitch in _resolutions(config, scenario):
         n_cells = _n_cells(scenario, pitch)

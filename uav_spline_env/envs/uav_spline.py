@@ -89,7 +89,8 @@ def step_reward(mode: str, j, j0: float, last_c=0.0) -> tuple[Any, Any]:
         return c, c
     if mode == "improvement":
         return c - last_c, c
-    return -np.minimum(j / j0, REWARD_CLIP) if np.ndim(j) else -min(j / j0, REWARD_CLIP), c
+    return (-min(j / j0, REWARD_CLIP) if isinstance(j, float)
+            else -np.minimum(j / j0, REWARD_CLIP)), c
 
 
 def global_features(
