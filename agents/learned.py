@@ -490,10 +490,11 @@ class PPORefineEnvSolver:
             raise SolverUnavailable(
                 f"policy {policy.path} was trained on {policy.env_id}, not UavSpline-v0"
             )
+        # The training kwargs minus its scenarios; no dense metrics (the solver scores itself).
         env_kwargs = {k: v for k, v in policy.env_kwargs.items()
                       if k not in ("split", "bank_size", "scenarios")}
         object.__setattr__(self, "policy", policy)
-        object.__setattr__(self, "env", UavSplineEnv(**env_kwargs, info_metrics="never"))
+        object.__setattr__(self, "env", UavSplineEnv(**{**env_kwargs, "info_metrics": "never"}))
 
     @property
     def n_control(self) -> int:

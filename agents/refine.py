@@ -333,7 +333,7 @@ def escalation(problem: Problem, growth: float, max_growth: int) -> Iterator[Pro
             return
         n = nxt
         logger.info("%s: escalating to %d control points", problem.scenario.name, n)
-        yield replace(problem, spline=replace(problem.spline, n_control=n))
+        yield problem.with_n_control(n)
 
 
 #: One escalation level's attempt: (best result, its J history, J evaluations used).

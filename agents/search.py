@@ -63,6 +63,9 @@ class CMAESSolver:
     sigma0: float = 0.5
 
     def __post_init__(self) -> None:
+        if not 2 <= self.popsize <= self.evaluations:
+            raise ValueError(f"CMAESSolver needs 2 <= popsize <= evaluations, got popsize "
+                             f"{self.popsize}, evaluations {self.evaluations}")
         if importlib.util.find_spec("cma") is None:
             raise SolverUnavailable("method 'cmaes' needs the 'cma' package (pip install cma)")
 

@@ -20,7 +20,7 @@ __all__ = ["main"]
 
 
 def _smooth(args: argparse.Namespace) -> int:
-    from agents.registry import make_solver
+    from agents.registry import SolverUnavailable, make_solver
     from uav_spline_env.config import SplineConfig, preset
     from uav_spline_env.evaluation import warm_up
     from uav_spline_env.io import load_scenario
@@ -43,6 +43,8 @@ def _smooth(args: argparse.Namespace) -> int:
         solver = make_solver(args.method)
     except KeyError as exc:
         raise InputError(f"--method: {exc.args[0]}") from None
+    except SolverUnavailable as exc:
+        raise InputError(f"--method: method {args.method!r} is unavailable: {exc}") from None
     trained = getattr(solver, "n_control", None)  # learned solvers fix it
     if trained is not None and trained != args.n_control:
         raise InputError(

@@ -70,6 +70,11 @@ class Spline:
             )
 
     @property
+    def n_control(self) -> int:
+        """Number of control points ``n``."""
+        return len(self.control_points)
+
+    @property
     def interior_knots(self) -> np.ndarray:
         """The knots strictly inside the clamped ends, shape ``(n - degree - 1,)``."""
         k = self.degree
@@ -471,6 +476,8 @@ def fit_control_points(
     y = np.array(points, dtype=float, order="C", copy=None if _writable(points) else True)
     if y.shape != (len(u), 3):
         raise ValueError(f"points must be (W, 3) with W = len(params), got {y.shape}")
+    if not regularization >= 0.0:
+        raise ValueError(f"regularization must be >= 0, got {regularization}")
     P, n = len(t), t.shape[1] - degree - 1
     N = n - 2 if pin_ends else n
     c = np.empty((P, n, 3))
@@ -480,6 +487,8 @@ def fit_control_points(
         # Rounding defeated the Cholesky factorisation (a nearly singular system): LU instead.
         lo = 1 if pin_ends else 0
         c[~ok, lo : lo + N] = np.linalg.solve(A[~ok], rhs[~ok])
+        if pin_ends:  # the kernel pins the ends only of the fits it solved
+            c[~ok, 0], c[~ok, -1] = y[0], y[-1]
     return c[0] if single else c
 
 

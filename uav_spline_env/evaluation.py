@@ -39,7 +39,13 @@ class Evaluation:
 
 
 def evaluate(problem: Problem, spline: Spline) -> Evaluation:
-    """Score one spline: J (on the cost samples) and the metrics (on the dense samples)."""
+    """Score one spline: J (on the cost samples) and the metrics (on the dense samples).
+
+    A spline of the problem's degree with another control-point count (an escalated one) is
+    scored with the samples for its own knot spans (:meth:`Problem.with_n_control`).
+    """
+    if spline.degree == problem.degree:
+        problem = problem.with_n_control(spline.n_control)
     res = cost(problem, spline.knots, spline.control_points, spline.degree)
     terms = {name: float(res.terms[name][0]) for name in TERMS}
     metrics = compute_metrics(problem.scenario, spline, problem.cost_config.limits)

@@ -6,7 +6,7 @@ splines the same way.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -125,6 +125,17 @@ class Problem:
         if scenario.waypoints is not None:
             wp = densify(wp, planner.max_spacing_m)
         return cls(scenario, wp, spline or SplineConfig(), cost_config or CostConfig())
+
+    def with_n_control(self, n_control: int) -> Problem:
+        """This problem with another control-point count: same scenario, track and cost.
+
+        J's sample count follows the knot spans (``CostConfig.samples_per_span``), so a
+        spline with more control points than ``n_control`` (an escalated one) is scored on
+        the copy for its own count; ``self`` when the count is unchanged.
+        """
+        if n_control == self.n_control:
+            return self
+        return replace(self, spline=replace(self.spline, n_control=n_control))
 
     # --- knots -----------------------------------------------------------------------------
 

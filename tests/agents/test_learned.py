@@ -86,6 +86,18 @@ def test_refine_env_policy_improves_on_chord_and_is_deterministic(test_problems)
     assert np.median(ratios) < 1.0
 
 
+def test_refine_env_policy_trained_with_info_metrics_loads(tmp_path):
+    import json
+    import shutil
+
+    folder = tmp_path / "pol"
+    shutil.copytree(DEFAULT_REFINE_POLICY_DIR, folder)
+    cfg = json.loads((folder / "config.json").read_text())
+    cfg["hyperparams"]["env_kwargs"]["info_metrics"] = "final"
+    (folder / "config.json").write_text(json.dumps(cfg))
+    assert PPORefineEnvSolver(model_dir=str(folder)).env.info_metrics == "never"
+
+
 def test_refine_env_refuses_a_placement_policy():
     with pytest.raises(SolverUnavailable, match="UavSpline-v0"):
         PPORefineEnvSolver(model_dir=str(DEFAULT_POLICY_DIR))

@@ -144,5 +144,7 @@ def test_default_escalation_finds_a_safe_curve_through_a_tight_slalom():
     sol = ChordRefineSolver(max_growth=ESCALATION_STEPS).solve(problem, seed=0)
     assert sol.evaluation.collision_free and sol.evaluation.metrics.inside_bounds
     assert len(sol.spline.control_points) == 32
+    # Scored as optimised: on 16 samples per span of its 32 control points, not the 256 of 14.
+    assert sol.history[-1] == pytest.approx(sol.evaluation.total, rel=1e-12)
     assert ChordRefineSolver(max_growth=1).solve(problem, seed=0).evaluation.collision_free \
         is False

@@ -54,6 +54,11 @@ def test_knot_searches_use_their_budget_and_beat_chord(problem, chord_j, solver)
                                [problem.scenario.start, problem.scenario.goal])
 
 
+def test_cmaes_refuses_a_budget_below_one_generation():
+    with pytest.raises(ValueError, match="popsize <= evaluations"):
+        CMAESSolver(evaluations=16, popsize=32)
+
+
 def test_ga_refine_is_collision_free_and_beats_chord_refine(problem):
     fast = GARefineSolver(ga=GAConfig(population=32, generations=30), candidates=1,
                           polish=GAConfig(population=32, generations=10), polish_rounds=1)

@@ -84,6 +84,17 @@ def test_user_errors_exit_2(args, needle, scenario_file, tmp_path, capsys, monke
     assert not (tmp_path / "x.json").exists()
 
 
+def test_an_unavailable_method_exits_2(scenario_file, tmp_path, capsys, monkeypatch):
+    from agents import registry
+
+    monkeypatch.setitem(registry.METHODS, "ghost", "agents.no_such_module:Ghost")
+    out = tmp_path / "x.json"
+    assert main(["smooth", str(scenario_file), "--method", "ghost", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "'ghost' is unavailable" in err
+    assert not out.exists()
+
+
 def test_scenario_suite_files_round_trip(tmp_path, capsys):
     assert main(["scenario", "--suite", "paper5", "--out", str(tmp_path)]) == 0
     files = sorted(tmp_path.glob("*.json"))

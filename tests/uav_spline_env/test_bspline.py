@@ -95,6 +95,28 @@ def test_unregularised_fit_without_data_in_a_span_is_singular():
     assert np.isfinite(fit_control_points(t, x, y)).all()  # the default regulariser copes
 
 
+def test_pinned_ends_survive_the_lu_fallback():
+    # Few data points and no regulariser: the Cholesky factorisation fails for some of these
+    # fits and the LU fallback solves them; the ends must be pinned all the same.
+    rng = np.random.default_rng(1)
+    solved = 0
+    for _ in range(300):
+        W = int(rng.integers(6, 30))
+        u = np.sort(np.r_[0, rng.uniform(0, 1, W - 2), 1])
+        pts = np.c_[u * 1000, rng.normal(0, 50, W), 50 + 0 * u]
+        knots = clamp(np.sort(rng.uniform(0, 1, int(rng.integers(2, 20)))))
+        try:
+            c = fit_control_points(knots, u, pts, regularization=0.0)
+        except np.linalg.LinAlgError:  # exactly singular: refused, not returned
+            continue
+        solved += 1
+        np.testing.assert_array_equal(c[0], pts[0])
+        np.testing.assert_array_equal(c[-1], pts[-1])
+    assert solved > 100
+    with pytest.raises(ValueError, match="regularization"):
+        fit_control_points(knots, u, pts, regularization=-0.5)
+
+
 def test_spline_call_and_to_scipy():
     rng = np.random.default_rng(3)
     t = _random_knots(rng, 1, 6)[0]

@@ -113,6 +113,18 @@ def test_flight_metrics_use_the_cruise_timing(wiggle):
     assert m.straightness_ratio == pytest.approx(L / 1000.0, rel=1e-6)
 
 
+def test_a_spline_with_more_control_points_gets_its_own_samples(paper_problem):
+    pb = paper_problem
+    wide = pb.with_n_control(32)
+    assert pb.with_n_control(pb.n_control) is pb
+    assert len(pb.sample_params) == 256 and len(wide.sample_params) == 16 * 29
+    spline = wide.spline_from_knots(wide.chord_knots())
+    ev = evaluate(pb, spline)
+    assert ev == evaluate(wide, spline)
+    assert ev.total != pytest.approx(
+        float(pb.cost(spline.knots, spline.control_points).total[0]), rel=1e-9)
+
+
 def test_a_straight_curve_in_open_air_costs_only_its_data_and_length():
     sc = Scenario("open", ((0, 1000), (0, 1000), (0, 300)), (0, 500, 100), (1000, 500, 100))
     pb = Problem(sc, _line(sc.start, sc.goal))

@@ -32,7 +32,9 @@ ENV_IDS: dict[str, dict[str, Any]] = {
     "UavSpline-v0": {
         "entry_point": "uav_spline_env.envs.uav_spline:UavSplineEnv",
         "vector_entry_point": "uav_spline_env.envs.vector:UavSplineVectorEnv",
-        "max_episode_steps": 50,
+        # No max_episode_steps: the env truncates itself after its ``horizon`` kwarg, which
+        # its observation counts to; a TimeLimit from the registration would ignore
+        # ``gymnasium.make(id, horizon=T)``.
     },
     "UavSplinePlace-v0": {
         "entry_point": "uav_spline_env.envs.uav_spline_place:UavSplinePlaceEnv",

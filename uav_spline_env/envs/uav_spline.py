@@ -49,8 +49,8 @@ INFO_METRICS = ("final", "always", "never")
 
 #: ``cost`` rewards are ``log(J0 / J)`` clipped to ``[-REWARD_CLIP, REWARD_CLIP]``.
 REWARD_CLIP = 10.0
-#: Default episode length (``max_episode_steps`` of the registration).
-DEFAULT_MAX_EPISODE_STEPS = 50
+#: Default episode length (the ``horizon`` kwarg).
+DEFAULT_HORIZON = 50
 #: Curve samples drawn by ``render``.
 _RENDER_SAMPLES = 400
 
@@ -401,11 +401,11 @@ class UavSplineEnv(SplineEnvBase):
 
     ## Episode End
 
-    Never terminates; truncates after ``horizon`` steps (default 50). The registration's
-    ``max_episode_steps`` is also 50, so ``gymnasium.make``'s ``TimeLimit`` agrees; the env
-    truncates by itself too, because it needs the horizon for the step-fraction feature and
-    the final-step metrics. For another length pass both:
-    ``gymnasium.make(id, horizon=T, max_episode_steps=T)``.
+    Never terminates; truncates after ``horizon`` steps (default 50): another length is
+    ``gymnasium.make(id, horizon=T)``. The env keeps its own time limit (the registration
+    has no ``max_episode_steps``) because the observation's step fraction and the final-step
+    metrics need it. A ``max_episode_steps`` passed to ``gymnasium.make`` adds a
+    ``TimeLimit`` on top, which cuts episodes short without either.
 
     ## Info
 
@@ -464,7 +464,7 @@ class UavSplineEnv(SplineEnvBase):
         knot_step_fraction: float = 0.5,
         max_offset_step_m: float = 10.0,
         max_offset_m: float = 200.0,
-        horizon: int = DEFAULT_MAX_EPISODE_STEPS,
+        horizon: int = DEFAULT_HORIZON,
         info_metrics: str = "final",
     ) -> None:
         super().__init__(

@@ -27,7 +27,7 @@ from uav_spline_env.config import CostConfig
 from uav_spline_env.cost import TERMS
 from uav_spline_env.envs.scenario_source import N_BINS, PreparedScenario, ScenarioLike
 from uav_spline_env.envs.uav_spline import (
-    DEFAULT_MAX_EPISODE_STEPS,
+    DEFAULT_HORIZON,
     INFO_METRICS,
     UavSplineEnv,
     global_features,
@@ -55,8 +55,8 @@ class UavSplineVectorEnv(VectorEnv):
         (default ``max_episode_steps``, else 50).
     max_episode_steps : int, optional
         Time limit: episodes are truncated after ``min(horizon, max_episode_steps)`` steps, as
-        ``gymnasium.make(id, horizon=..., max_episode_steps=...)`` truncates the single env.
-        ``gymnasium.make_vec`` passes the registration's 50.
+        ``gymnasium.make(id, horizon=..., max_episode_steps=...)`` truncates the single env
+        (default: ``horizon``).
     info_metrics : {"never", "final", "always"}
         Default ``"never"``: the exact dense metrics cost ~2 ms per env.
     **kwargs
@@ -113,7 +113,8 @@ class UavSplineVectorEnv(VectorEnv):
             knot_step_fraction=knot_step_fraction,
             max_offset_step_m=max_offset_step_m,
             max_offset_m=max_offset_m,
-            horizon=int(horizon or max_episode_steps or DEFAULT_MAX_EPISODE_STEPS),
+            horizon=int(next((h for h in (horizon, max_episode_steps) if h is not None),
+                             DEFAULT_HORIZON)),
             info_metrics="never",
         )
         tp = self.template
@@ -123,7 +124,8 @@ class UavSplineVectorEnv(VectorEnv):
         self.horizon = tp.horizon
         if max_episode_steps is not None and int(max_episode_steps) < 1:
             raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps!r}")
-        self.max_episode_steps = min(self.horizon, int(max_episode_steps or self.horizon))
+        limit = self.horizon if max_episode_steps is None else int(max_episode_steps)
+        self.max_episode_steps = min(self.horizon, limit)
         self.single_observation_space = tp.observation_space
         self.single_action_space = tp.action_space
         self.observation_space = batch_space(tp.observation_space, N)

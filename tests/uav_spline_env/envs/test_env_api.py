@@ -29,7 +29,7 @@ def test_fresh_process_make() -> None:
         "env = gym.make('uav_spline_env:UavSpline-v0', bank_size=1)\n"
         "obs, info = env.reset(seed=0)\n"
         "assert env.observation_space.contains(obs)\n"
-        "assert env.spec.max_episode_steps == 50\n"
+        "assert env.spec.max_episode_steps is None and env.unwrapped.horizon == 50\n"
         "env2 = gym.make('uav_spline_env:UavSplinePlace-v0', bank_size=1)\n"
         "env2.reset(seed=0)\n"
         "print('ok')\n"
@@ -46,7 +46,23 @@ def test_registration_is_idempotent() -> None:
         register_envs()
     for env_id, kw in ENV_IDS.items():
         assert gym.registry[env_id].entry_point == kw["entry_point"]
-    assert gym.registry["UavSpline-v0"].max_episode_steps == 50
+    assert gym.registry["UavSpline-v0"].max_episode_steps is None  # the env's horizon is
+
+
+def test_the_horizon_kwarg_sets_the_episode_length() -> None:
+    env = gym.make(IDS[0], bank_size=1, horizon=4)
+    env.reset(seed=0)
+    for t in range(4):
+        obs, _, term, trunc, info = env.step(env.action_space.sample())
+        assert not term and trunc == (t == 3)
+    assert "metrics" in info and "collision_free" in info  # the final step's
+    env.close()
+    venv = gym.make_vec(IDS[0], num_envs=2, vectorization_mode="vector_entry_point",
+                        bank_size=1, horizon=4)
+    assert venv.unwrapped.max_episode_steps == 4
+    venv.close()
+    with pytest.raises(ValueError, match="horizon"):
+        gym.make(IDS[0], bank_size=1, horizon=0)
 
 
 @pytest.mark.parametrize("env_id", IDS)
