@@ -43,14 +43,14 @@ from training.interrupts import sigint_ignored, sigterm_as_interrupt
 from training.report import format_markdown, read_rows, row_from_solution, row_key, write_rows
 from uav_spline_env.config import CostConfig, SplineConfig
 from uav_spline_env.evaluation import warm_up
-from uav_spline_env.io import load_scenario, write_text_atomic
+from uav_spline_env.io import write_text_atomic
 from uav_spline_env.planner import PlanningError
 from uav_spline_env.problem import Problem
-from uav_spline_env.scenarios import SUITES, suite
+from uav_spline_env.scenarios import SUITES, scenario_sources
 from uav_spline_env.solution import Solution, read_solution, write_solution
 from uav_spline_env.world import Scenario
 
-__all__ = ["Task", "add_arguments", "resolve_methods", "resolve_scenarios", "run", "solve_task"]
+__all__ = ["Task", "add_arguments", "resolve_methods", "run", "solve_task"]
 
 logger = logging.getLogger(__name__)
 
@@ -121,42 +121,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1,
                         help="worker processes (default: the machine's cores)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-
-
-def resolve_scenarios(spec: str) -> list[Scenario]:
-    """Scenarios from a folder of ``*.json`` files (sorted by name), one file, or a suite name.
-
-    Raises
-    ------
-    InputError
-        Nothing matches, the folder has no scenario files, or two scenarios share a name.
-    ScenarioError
-        A file is invalid (one-line message naming the file and field).
-    """
-    return [s for s, _ in _scenario_sources(spec)]
-
-
-def _scenario_sources(spec: str) -> list[tuple[Scenario, str]]:
-    """:func:`resolve_scenarios`, each with where it came from (its file, or the suite)."""
-    path = Path(spec)
-    if path.is_dir():
-        files = sorted(path.glob("*.json"))
-        if not files:
-            shadow = f" (the folder shadows the suite {spec!r})" if spec in SUITES else ""
-            raise InputError(f"--scenarios: no *.json scenario files in {spec}{shadow}")
-        pairs = [(load_scenario(f), str(f)) for f in files]
-    elif path.is_file():
-        pairs = [(load_scenario(path), str(path))]
-    elif spec in SUITES:
-        pairs = [(s, f"suite {spec}") for s in suite(spec)]
-    else:
-        raise InputError(f"--scenarios: {spec!r} is not a folder, a scenario file or a suite "
-                         f"({', '.join(sorted(SUITES))})")
-    names = [s.name for s, _ in pairs]
-    dup = sorted({n for n in names if names.count(n) > 1})
-    if dup:
-        raise InputError(f"--scenarios: scenario name {dup[0]!r} is used more than once")
-    return pairs
 
 
 def resolve_methods(spec: str | None) -> list[str]:
@@ -374,7 +338,7 @@ def _figures(out: Path, problems: dict[str, Problem], tasks: list[Task]) -> None
 
 def run(args: argparse.Namespace) -> int:
     """Run the comparison (the ``compare`` subcommand); returns the exit status."""
-    pairs = _scenario_sources(str(args.scenarios))
+    pairs = scenario_sources(str(args.scenarios), "--scenarios")
     scenarios = [s for s, _ in pairs]
     methods = resolve_methods(args.methods)
     if not methods:

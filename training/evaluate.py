@@ -20,15 +20,14 @@ __all__ = ["add_arguments", "evaluate_policy", "run"]
 
 
 def _scenarios(spec: str, n: int):
-    from training.compare import resolve_scenarios
-    from uav_spline_env.scenarios import bank
+    from uav_spline_env.scenarios import bank, scenario_sources
 
     if spec in ("train", "test"):
         try:
             return bank(spec, n)
         except ValueError as exc:
             raise InputError(f"--n: {exc}") from None
-    return resolve_scenarios(spec)
+    return [s for s, _ in scenario_sources(spec, "--scenarios")]
 
 
 def evaluate_policy(model_dir: Path, scenarios, samples: int = 1) -> list[dict[str, object]]:

@@ -10,7 +10,9 @@ start ``(0, 0, 20)``, goal ``(2000, 1800, 200)``, buffer 5 m. All obstacles stan
 * :func:`city_grid`, :func:`tower_field`, :func:`wall_gap` — fixed layouts, no randomness.
 * :data:`SUITES` / :func:`suite` — ``"paper5"`` (``paper_like`` seeds 1-5), ``"layouts"``,
   ``"default"`` (both).
-* :data:`TRAIN_SEEDS` / :data:`TEST_SEEDS` / :func:`bank` — RL policies train on
+* :func:`scenario_sources` — what a scenarios argument names: a folder, a file or a suite
+  (one rule for ``uav-spline compare --scenarios`` and the envs' ``scenarios=``).
+* :data:`TRAIN_SEEDS` / :data:`TEST_SEEDS` / :data:`SPLITS` / :func:`bank` — RL policies train on
   ``paper_like(seed)`` for seeds in ``TRAIN_SEEDS`` (1000-8999) and are evaluated on
   ``TEST_SEEDS`` (9000-9999). ``paper5`` uses seeds 1-5, disjoint from both.
 """
@@ -23,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from uav_spline_env.io import ScenarioError, save_scenario
+from uav_spline_env.io import ScenarioError, load_scenario, save_scenario
 from uav_spline_env.world import Box, Cylinder, Obstacle, ObstacleField, Scenario
 
 __all__ = [
@@ -31,12 +33,14 @@ __all__ = [
     "BUFFER",
     "GOAL",
     "START",
+    "SPLITS",
     "SUITES",
     "TEST_SEEDS",
     "TRAIN_SEEDS",
     "bank",
     "city_grid",
     "paper_like",
+    "scenario_sources",
     "suite",
     "tower_field",
     "wall_gap",
@@ -59,6 +63,8 @@ ENDPOINT_MARGIN = 30.0
 
 TRAIN_SEEDS = range(1000, 9000)
 TEST_SEEDS = range(9000, 10000)
+#: The RL splits by name.
+SPLITS = {"train": TRAIN_SEEDS, "test": TEST_SEEDS}
 PAPER5_SEEDS = range(1, 6)
 
 # paper_like parameters (metres unless noted).
@@ -306,6 +312,52 @@ def suite(name: str) -> list[Scenario]:
     return SUITES[name]()
 
 
+def scenario_sources(spec: str | Path, label: str = "scenarios") -> list[tuple[Scenario, str]]:
+    """The scenarios a folder, a file or a suite name stands for, each with its source.
+
+    A folder gives its ``*.json`` files sorted by name; an existing path wins over a suite of
+    the same name (the message says so when such a folder is empty).
+
+    Parameters
+    ----------
+    spec : str or Path
+        Folder, scenario file or one of :data:`SUITES`.
+    label : str
+        What the messages call the argument (``"--scenarios"`` for the CLI).
+
+    Returns
+    -------
+    list of (Scenario, str)
+        Each scenario and its file (or ``"suite NAME"``).
+
+    Raises
+    ------
+    ScenarioError
+        Nothing matches, the folder has no scenario files, two scenarios share a name, or a
+        file is invalid (one line naming the file and field).
+    """
+    path = Path(spec)
+    name = str(spec)
+    if path.is_dir():
+        files = sorted(path.glob("*.json"))
+        if not files:
+            shadow = f" (the folder shadows the suite {name!r})" if name in SUITES else ""
+            raise ScenarioError(f"{label}: no *.json scenario files in {name}{shadow}")
+        pairs = [(load_scenario(f), str(f)) for f in files]
+    elif path.is_file():
+        pairs = [(load_scenario(path), str(path))]
+    elif name in SUITES:
+        pairs = [(s, f"suite {name}") for s in suite(name)]
+    else:
+        raise ScenarioError(f"{label}: {name!r} is not a folder, a scenario file or a suite "
+                            f"({', '.join(sorted(SUITES))})")
+    names = [s.name for s, _ in pairs]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ScenarioError(f"{label}: scenario name {dup[0]!r} is used more than once")
+    return pairs
+
+
 def bank(split: str, n: int) -> list[Scenario]:
     """The first ``n`` scenarios of an RL split: ``paper_like(seed)`` over its seeds in order.
 
@@ -316,7 +368,7 @@ def bank(split: str, n: int) -> list[Scenario]:
     n : int
         How many, ``0 <= n <= len(seeds)``.
     """
-    seeds = {"train": TRAIN_SEEDS, "test": TEST_SEEDS}.get(split)
+    seeds = SPLITS.get(split)
     if seeds is None:
         raise ValueError(f"bank: unknown split {split!r} (valid: test, train)")
     if not 0 <= n <= len(seeds):

@@ -278,3 +278,23 @@ def test_suite_is_plannable(scenario: Scenario) -> None:
     assert np.allclose(w[0], scenario.start) and np.allclose(w[-1], scenario.goal)
     path = np.concatenate([segment_points(a, b, 200) for a, b in zip(w, w[1:], strict=False)])
     assert scenario.signed_distance(path).min() >= scenario.buffer
+
+
+def test_scenario_sources_folder_file_suite(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert [src for _, src in S.scenario_sources("paper5")] == ["suite paper5"] * 5
+    # An existing folder wins over a suite of the same name: the CLI and the envs agree.
+    Path("layouts").mkdir()
+    with pytest.raises(ScenarioError, match="shadows the suite 'layouts'"):
+        S.scenario_sources("layouts")
+    S.save_scenario(S.paper_like(2), Path("layouts") / "b.json")
+    S.save_scenario(S.paper_like(1), Path("layouts") / "a.json")
+    pairs = S.scenario_sources("layouts", "--scenarios")
+    assert [s.name for s, _ in pairs] == ["paper-like-01", "paper-like-02"]
+    assert [src for _, src in pairs] == ["layouts/a.json", "layouts/b.json"]
+    assert [s.name for s, _ in S.scenario_sources("layouts/b.json")] == ["paper-like-02"]
+    S.save_scenario(S.paper_like(2), Path("layouts") / "c.json")
+    with pytest.raises(ScenarioError, match="^--scenarios: scenario name 'paper-like-02'"):
+        S.scenario_sources("layouts", "--scenarios")
+    with pytest.raises(ScenarioError, match="^scenarios: 'nope' is not a folder"):
+        S.scenario_sources("nope")

@@ -35,7 +35,7 @@ from uav_spline_env.config import CostConfig, SplineConfig, preset
 from uav_spline_env.cost import TERMS, CostResult
 from uav_spline_env.io import load_scenario, scenario_from_dict
 from uav_spline_env.problem import Problem
-from uav_spline_env.scenarios import SUITES, TEST_SEEDS, TRAIN_SEEDS, paper_like, suite
+from uav_spline_env.scenarios import SPLITS, paper_like, scenario_sources
 from uav_spline_env.world import Scenario
 
 __all__ = [
@@ -48,7 +48,6 @@ __all__ = [
     "ScenarioSource",
     "SplineFeaturizer",
     "as_scenario",
-    "clear_cache",
     "cost_config_from",
     "gap_features",
     "prepare",
@@ -79,8 +78,6 @@ RAW_CLEARANCE_SCALE_M = 50.0
 #: the shipped training bank, so envs stepped in one process (``DummyVecEnv``) share every
 #: entry instead of each preparing and holding its own.
 CACHE_SIZE = 8192
-
-_SPLITS = {"train": TRAIN_SEEDS, "test": TEST_SEEDS}
 
 
 def as_scenario(item: ScenarioLike) -> Scenario:
@@ -177,8 +174,9 @@ def gap_features(problem: Problem, knots: np.ndarray, result: CostResult) -> np.
     acts on. Columns (:data:`GAP_FEATURES`):
 
     * ``turn`` — largest turning angle of a raw waypoint in the gap / pi.
-    * ``raw_clearance`` — ``tanh((d - buffer) / 50 m)``, ``d`` the least exact clearance of a
-      raw waypoint in the gap.
+    * ``raw_clearance`` — ``min(tanh((d - buffer) / 50 m), tanh(1))``, ``d`` the least exact
+      clearance of a raw waypoint in the gap: capped at the neutral value, so every
+      clearance beyond 50 m reads alike (the shipped policies were trained so).
     * ``curvature``, ``clearance``, ``deviation`` — as :class:`SplineFeaturizer`, over the
       cost's samples (and waypoints) of the spline in the gap.
 
@@ -398,11 +396,6 @@ def prepare(
     return entry
 
 
-def clear_cache() -> None:
-    """Forget every prepared scenario of this process (the planner's caches are left alone)."""
-    _CACHE.clear()
-
-
 class ScenarioSource:
     """The scenarios an environment draws from, prepared lazily and kept per index.
 
@@ -415,12 +408,14 @@ class ScenarioSource:
     bank_size : int
         Number of bank scenarios, 1 to the size of the split.
     scenarios : str or sequence of ScenarioLike, optional
-        Replaces the bank: a suite name (:data:`uav_spline_env.scenarios.SUITES`), a folder of
-        scenario files (``*.json``, sorted by name) or a list of scenarios / scenario dicts /
-        file paths (or a single one).
+        Replaces the bank: a folder of scenario files (``*.json``, sorted by name), one file or
+        a suite name (:data:`uav_spline_env.scenarios.SUITES`), resolved as ``uav-spline
+        compare --scenarios`` resolves them (:func:`~uav_spline_env.scenarios.scenario_sources`);
+        or a scenario, a scenario dict, or a list of scenarios / dicts / file paths.
     spline : SplineConfig
     cost : CostConfig
     n_bins : int
+        Path bins of the observation (>= 1).
     """
 
     def __init__(
@@ -435,32 +430,26 @@ class ScenarioSource:
     ) -> None:
         self.spline = spline or SplineConfig()
         self.cost = cost or CostConfig()
+        if int(n_bins) < 1:
+            raise ValueError(f"n_bins must be >= 1, got {n_bins!r}")
         self.n_bins = int(n_bins)
         self._items: list[ScenarioLike | int]
         if scenarios is None:
-            if split not in _SPLITS:
+            if split not in SPLITS:
                 raise ValueError(f"split must be 'train' or 'test', got {split!r}")
-            seeds = _SPLITS[split]
+            seeds = SPLITS[split]
             if not 1 <= int(bank_size) <= len(seeds):
                 raise ValueError(f"bank_size must be in 1..{len(seeds)}, got {bank_size!r}")
-            self.description = f"paper_like seeds {seeds[0]}..{seeds[0] + bank_size - 1} ({split})"
             self._items = list(seeds[: int(bank_size)])
-        elif isinstance(scenarios, str) and scenarios in SUITES:
-            self.description = f"suite {scenarios!r}"
-            self._items = list(suite(scenarios))
-        elif isinstance(scenarios, str | os.PathLike) and Path(scenarios).is_dir():
-            files = sorted(Path(scenarios).glob("*.json"))
-            if not files:
-                raise ValueError(f"scenarios: no *.json scenario files in {scenarios}")
-            self.description = f"{len(files)} scenario file(s) in {scenarios}"
-            self._items = [load_scenario(f) for f in files]  # validate files up front
+        elif isinstance(scenarios, str | os.PathLike):
+            # A folder, a file or a suite name: the rule of ``uav-spline compare --scenarios``.
+            self._items = [s for s, _ in scenario_sources(scenarios)]
         else:
-            if isinstance(scenarios, Scenario | Mapping | str | os.PathLike):
+            if isinstance(scenarios, Scenario | Mapping):
                 scenarios = [scenarios]
             self._items = [as_scenario(s) for s in scenarios]  # validate files up front
             if not self._items:
                 raise ValueError("scenarios must not be empty")
-            self.description = f"{len(self._items)} given scenario(s)"
         self._prepared: list[PreparedScenario | None] = [None] * len(self._items)
 
     def __len__(self) -> int:

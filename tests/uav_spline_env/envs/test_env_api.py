@@ -151,7 +151,7 @@ def test_reset_options_pin_scenario(make_env, tmp_path) -> None:
 
 
 @pytest.mark.parametrize("env_id", IDS)
-def test_scenarios_from_a_folder(env_id: str, tmp_path) -> None:
+def test_scenarios_from_a_folder(env_id: str, tmp_path, monkeypatch) -> None:
     names = []
     for seed in (3, 1, 2):
         sc = paper_like(seed, n_obstacles=8)
@@ -163,6 +163,11 @@ def test_scenarios_from_a_folder(env_id: str, tmp_path) -> None:
     (tmp_path / "empty").mkdir()
     with pytest.raises(ValueError, match="no \\*.json"):
         gym.make(env_id, scenarios=str(tmp_path / "empty"))
+    # A folder named like a suite is the folder, as for `uav-spline compare --scenarios`.
+    (tmp_path / "paper5").mkdir()
+    save_scenario(paper_like(4, n_obstacles=8), tmp_path / "paper5" / "only.json")
+    monkeypatch.chdir(tmp_path)
+    assert len(gym.make(env_id, scenarios="paper5").unwrapped.source) == 1
 
 
 @pytest.mark.parametrize("env_id", IDS)
