@@ -300,6 +300,8 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     _write_config(out, cfg, hp, resumed_at=done if previous else None)
     if remaining <= 0:
         logger.info("already at %d >= %d steps; nothing to do", done, cfg.timesteps)
+        venv.close()
+        eval_env.close()
         _save_final(model, venv, out)
         return out / "model.zip"
 

@@ -12,6 +12,14 @@ from numbers import Integral
 __all__ = ["PRESETS", "CostConfig", "CostWeights", "SplineConfig", "UavLimits", "preset"]
 
 
+def _positive(config: object, *names: str) -> None:
+    """Raise ``ValueError`` naming the first of ``names`` that is not a finite value > 0."""
+    for name in names:
+        value = getattr(config, name)
+        if not 0.0 < value < float("inf"):
+            raise ValueError(f"{type(config).__name__}.{name} must be > 0, got {value!r}")
+
+
 @dataclass(frozen=True)
 class UavLimits:
     """Flight envelope of the UAV.
@@ -39,6 +47,10 @@ class UavLimits:
     kappa_max_per_m: float = 0.05
     v_min_mps: float = 2.0
 
+    def __post_init__(self) -> None:
+        _positive(self, "v_cruise_mps", "v_max_mps", "a_max_mps2", "kappa_max_per_m",
+                  "v_min_mps")
+
 
 @dataclass(frozen=True)
 class CostWeights:
@@ -63,6 +75,11 @@ class CostWeights:
     length: float = 1.0
     knots: float = 0.1
     obstacle: float = 10.0
+
+    def __post_init__(self) -> None:
+        for name in ("data", "curvature", "dynamics", "length", "knots", "obstacle"):
+            if not getattr(self, name) >= 0.0:  # NaN fails too
+                raise ValueError(f"CostWeights.{name} must be >= 0, got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True)
@@ -105,6 +122,14 @@ class CostConfig:
     curvature_scale_per_m: float = 0.003
     clearance_margin_m: float = 10.0
     airspace_scale_m: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name, least in (("n_samples", 2), ("samples_per_span", 1)):
+            value = getattr(self, name)
+            if not (isinstance(value, Integral) and value >= least):
+                raise ValueError(f"CostConfig.{name} must be an integer >= {least}, got {value!r}")
+        _positive(self, "data_scale_m", "curvature_scale_per_m", "clearance_margin_m",
+                  "airspace_scale_m")
 
 
 @dataclass(frozen=True)

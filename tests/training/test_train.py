@@ -1,6 +1,7 @@
 """`uav-spline train`: a tiny end-to-end run, resume, and the rl-zoo3 hyperparameter file."""
 
 import json
+import multiprocessing
 import pickle
 from pathlib import Path
 
@@ -91,6 +92,11 @@ def test_short_run_resumes_from_its_final_model(tmp_path: Path):
     assert main([*common, "--timesteps", "128"]) == 0
     assert main([*common, "--timesteps", "256", "--resume"]) == 0
     assert PPO.load(out / "model.zip").num_timesteps == 256
+    # Already there: nothing learned, and the worker processes it started are gone.
+    assert main([*common, "--n-envs", "2", "--vec-env", "subproc", "--timesteps", "256",
+                 "--resume"]) == 0
+    assert PPO.load(out / "model.zip").num_timesteps == 256
+    assert multiprocessing.active_children() == []
 
 
 def test_evaluation_env_goes_through_its_bank():

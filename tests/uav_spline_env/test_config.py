@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from uav_spline_env.config import PRESETS, SplineConfig, preset
+from uav_spline_env.config import PRESETS, CostConfig, CostWeights, SplineConfig, UavLimits, preset
 
 
 def test_spline_config_needs_degree_plus_one_control_points():
@@ -25,3 +25,21 @@ def test_presets_and_overrides():
     assert preset("default", n_samples=64).n_samples == 64
     with pytest.raises(ValueError, match="unknown cost preset 'fast'"):
         preset("fast")
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda: CostConfig(n_samples=1), "CostConfig.n_samples must be an integer >= 2"),
+        (lambda: CostConfig(samples_per_span=0), "CostConfig.samples_per_span"),
+        (lambda: CostConfig(clearance_margin_m=0.0), "CostConfig.clearance_margin_m must be > 0"),
+        (lambda: CostConfig(airspace_scale_m=float("inf")), "CostConfig.airspace_scale_m"),
+        (lambda: UavLimits(v_min_mps=float("nan")), "UavLimits.v_min_mps must be > 0"),
+        (lambda: UavLimits(kappa_max_per_m=-0.05), "UavLimits.kappa_max_per_m"),
+        (lambda: CostWeights(obstacle=-1.0), "CostWeights.obstacle must be >= 0"),
+    ],
+)
+def test_cost_settings_that_would_divide_by_zero_are_refused(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()
+    assert CostWeights(knots=0.0).knots == 0.0  # a term can be switched off

@@ -212,10 +212,10 @@ class SplineEnvBase(gym.Env[np.ndarray, np.ndarray], ABC):
             problem = given["problem"]
             if not isinstance(problem, Problem):
                 raise ValueError(f"reset option 'problem' must be a Problem, got {problem!r}")
-            if problem.n_control != self.n_control:
+            if problem.n_control != self.n_control or problem.degree != 3:
                 raise ValueError(
-                    f"reset option 'problem' has {problem.n_control} control points, "
-                    f"the env {self.n_control}"
+                    f"reset option 'problem' has {problem.n_control} control points of degree "
+                    f"{problem.degree}, the env {self.n_control} of degree 3"
                 )
             return prepare_problem(problem, self.n_bins)
         if "index" in given:

@@ -186,6 +186,9 @@ def test_reset_option_problem(make_env, env_id: str) -> None:
     assert info_heavy["J0"] > info["J0"]
     with pytest.raises(ValueError, match="control points"):
         env.reset(options={"problem": Problem.from_scenario(sc, spline=SplineConfig(n_control=9))})
+    with pytest.raises(ValueError, match="of degree 2, the env 14 of degree 3"):
+        env.reset(options={"problem": Problem.from_scenario(
+            sc, spline=SplineConfig(n_control=14, degree=2))})
     with pytest.raises(ValueError, match="must be a Problem"):
         env.reset(options={"problem": sc})
     with pytest.raises(ValueError, match="not several"):
