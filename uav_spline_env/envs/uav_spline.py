@@ -35,9 +35,12 @@ __all__ = [
     "REWARD_CLIP",
     "REWARD_MODES",
     "SplineEnvBase",
-    "check_action",
     "UavSplineEnv",
+    "block_layout",
+    "check_action",
+    "global_features",
     "log_cost_ratio",
+    "render_frame",
     "step_reward",
 ]
 
@@ -124,8 +127,31 @@ def global_features(
     return out
 
 
-def check_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
-    """The action as float64 of ``shape``, clipped to [-1, 1]; NaN / inf raise ``ValueError``."""
+def block_layout(sizes: dict[str, int]) -> dict[str, slice]:
+    """Consecutive slices of an observation's blocks, in the order of ``sizes``."""
+    layout, start = {}, 0
+    for name, size in sizes.items():
+        layout[name] = slice(start, start + size)
+        start += size
+    return layout
+
+
+def render_frame(problem: Problem, spline: Spline, title: str) -> np.ndarray:
+    """A uint8 frame ``(H, W, 3)`` of ``spline`` over the scenario: top and side view."""
+    from uav_spline_env.plotting import figure_to_rgb, plot_scenario
+
+    u = np.linspace(0.0, 1.0, _RENDER_SAMPLES)
+    pts = evaluate_batch(spline.knots, spline.control_points, u, spline.degree, 0)[0]
+    fig = plot_scenario(problem.scenario, paths={"spline": pts}, raw=problem.waypoints,
+                        title=title)
+    return figure_to_rgb(fig)
+
+
+def check_action(action: Any, shape: tuple[int, ...], name: str = "action") -> np.ndarray:
+    """The action as float64 of ``shape``, clipped to [-1, 1]; NaN / inf raise ``ValueError``.
+
+    ``name`` is what the message calls it (``"actions"`` for a batch, ``shape (N, A)``).
+    """
     a = np.asarray(action, dtype=np.float64)
     if a.shape != shape:
         if a.size != math.prod(shape):
@@ -136,8 +162,9 @@ def check_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     if not math.isfinite(a.sum()):
         bad = np.flatnonzero(~np.isfinite(a.ravel()))
         if len(bad):
-            i = int(bad[0])
-            raise ValueError(f"action[{i}] is {a.ravel()[i]!r}: actions must be finite")
+            at = np.unravel_index(int(bad[0]), shape)
+            where = "".join(f"[{int(i)}]" for i in at)
+            raise ValueError(f"{name}{where} is {a[at]!r}: actions must be finite")
     out = np.maximum(a, -1.0)  # a copy: the caller's array is left alone
     return np.minimum(out, 1.0, out=out)
 
@@ -234,10 +261,6 @@ class SplineEnvBase(gym.Env[np.ndarray, np.ndarray], ABC):
 
     # --- observation pieces ----------------------------------------------------------------
 
-    def _global_features(self, j: float, terms: dict[str, float], extra: Sequence[float]) -> list:
-        """``[log J0, log J/J0, terms..., *extra]`` squashed into [-1, 1] (see class docs)."""
-        return global_features(self.entry.j0, j, terms, extra)
-
     # --- info ------------------------------------------------------------------------------
 
     def _info(self, terms: dict[str, float], j: float, final: bool) -> dict[str, Any]:
@@ -262,16 +285,7 @@ class SplineEnvBase(gym.Env[np.ndarray, np.ndarray], ABC):
         """The spline the env holds now (full knots, control points in m)."""
 
     def _frame(self) -> np.ndarray:
-        from uav_spline_env.plotting import figure_to_rgb, plot_scenario
-
-        s = self.current_spline()
-        u = np.linspace(0.0, 1.0, _RENDER_SAMPLES)
-        pts = evaluate_batch(s.knots, s.control_points, u, s.degree, 0)[0]
-        p = self.problem
-        fig = plot_scenario(
-            p.scenario, paths={"spline": pts}, raw=p.waypoints, title=self._render_title()
-        )
-        return figure_to_rgb(fig)
+        return render_frame(self.problem, self.current_spline(), self._render_title())
 
     def _render_title(self) -> str:
         return self.entry.name
@@ -505,12 +519,8 @@ class UavSplineEnv(SplineEnvBase):
         }
         if n_off:
             sizes["offsets"] = n_off
-        self.obs_layout: dict[str, slice] = {}
-        start = 0
-        for name, size in sizes.items():
-            self.obs_layout[name] = slice(start, start + size)
-            start += size
-        self.observation_space = spaces.Box(-1.0, 1.0, (start,), dtype=np.float32)
+        self.obs_layout: dict[str, slice] = block_layout(sizes)
+        self.observation_space = spaces.Box(-1.0, 1.0, (sum(sizes.values()),), dtype=np.float32)
         self._act_shape = (n_act,)
         # Episode state.
         self._knots: np.ndarray | None = None
@@ -535,7 +545,8 @@ class UavSplineEnv(SplineEnvBase):
         self._t = 0
         self._last_j = e.j0
         self._last_c = 0.0
-        obs = self._observation(e.chord_features, e.j0, e.terms0)
+        obs = self.observation_of(e, self._knots, e.chord_features, e.j0, e.terms0, 0,
+                                  self._offsets)
         info = self._info(dict(e.terms0), e.j0, False)
         if self.render_mode == "human":
             self.render()
@@ -559,7 +570,8 @@ class UavSplineEnv(SplineEnvBase):
         reward, self._last_c = step_reward(self.reward_mode, j, e.j0, self._last_c)
         self._last_j = j
         terms = {t: float(res.terms[t][0]) for t in TERMS}
-        obs = self._observation(e.featurizer(res)[0], j, terms)
+        obs = self.observation_of(e, self._knots, e.featurizer(res)[0], j, terms, self._t,
+                                  self._offsets)
         info = self._info(terms, j, truncated)
         if self.render_mode == "human":
             self.render()
@@ -618,18 +630,43 @@ class UavSplineEnv(SplineEnvBase):
             c[..., 1:-1, :] += offsets
         return knots, full, c
 
-    def _observation(
-        self, spline_features: np.ndarray, j: float, terms: dict[str, float]
+    def observation_of(
+        self,
+        entry: PreparedScenario,
+        knots: np.ndarray,
+        spline_features: np.ndarray,
+        j: float | np.ndarray,
+        terms: dict,
+        t: int,
+        offsets: np.ndarray,
     ) -> np.ndarray:
-        e = self.entry
+        """The observation of one env or of a batch of ``N`` on one scenario.
+
+        Parameters
+        ----------
+        entry : PreparedScenario
+        knots : ndarray, shape (q,) or (N, q)
+        spline_features : ndarray, shape (B, 3) or (N, B, 3)
+            ``entry.featurizer`` of the current splines.
+        j : float or ndarray, shape (N,)
+        terms : dict of str to float or ndarray, shape (N,)
+        t : int
+            Steps taken in the episode.
+        offsets : ndarray, shape (n_control - 2, 3) or (N, n_control - 2, 3)
+
+        Returns
+        -------
+        ndarray, float32, shape (D,) or (N, D)
+        """
+        lead = knots.shape[:-1]
         lay = self.obs_layout
-        obs = np.empty(self.observation_space.shape, dtype=np.float32)
-        obs[lay["knots"]] = 2.0 * self._knots - 1.0
-        obs[lay["path"]] = e.path_features.ravel()
-        obs[lay["spline"]] = spline_features.ravel()
-        obs[lay["global"]] = self._global_features(j, terms, (self._t / self.horizon,))
+        obs = np.empty(lead + self.observation_space.shape, dtype=np.float32)
+        obs[..., lay["knots"]] = 2.0 * knots - 1.0
+        obs[..., lay["path"]] = entry.path_features.ravel()
+        obs[..., lay["spline"]] = spline_features.reshape(lead + (-1,))
+        obs[..., lay["global"]] = global_features(entry.j0, j, terms, (t / self.horizon,))
         if "offsets" in lay:
-            obs[lay["offsets"]] = self._offsets.ravel() / self.max_offset_m
+            obs[..., lay["offsets"]] = offsets.reshape(lead + (-1,)) / self.max_offset_m
         np.maximum(obs, -1.0, out=obs)  # np.clip costs twice as much at this size
         return np.minimum(obs, 1.0, out=obs)
 

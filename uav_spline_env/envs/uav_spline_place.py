@@ -23,6 +23,7 @@ from uav_spline_env.envs.scenario_source import (
 )
 from uav_spline_env.envs.uav_spline import (
     SplineEnvBase,
+    block_layout,
     check_action,
     global_features,
     step_reward,
@@ -139,18 +140,13 @@ def action_from_knots(
 
 def observation_layout(n_interior: int, n_bins: int) -> dict[str, slice]:
     """Slices of the observation blocks (see the table in :class:`UavSplinePlaceEnv`)."""
-    sizes = {
+    return block_layout({
         "knots": n_interior,
         "path": len(PATH_FEATURES) * n_bins,
         "spline": len(SPLINE_FEATURES) * n_bins,
         "gaps": len(GAP_FEATURES) * (n_interior + 1),
         "global": 1 + len(TERMS),
-    }
-    layout, start = {}, 0
-    for name, size in sizes.items():
-        layout[name] = slice(start, start + size)
-        start += size
-    return layout
+    })
 
 
 def observation(entry: PreparedScenario, layout: dict[str, slice]) -> np.ndarray:

@@ -30,7 +30,8 @@ from uav_spline_env.envs.uav_spline import (
     DEFAULT_HORIZON,
     INFO_METRICS,
     UavSplineEnv,
-    global_features,
+    check_action,
+    render_frame,
     step_reward,
 )
 
@@ -157,7 +158,8 @@ class UavSplineVectorEnv(VectorEnv):
         self._t = 0
         feats = np.broadcast_to(entry.chord_features, (N,) + entry.chord_features.shape)
         terms = {t: np.full(N, entry.terms0[t]) for t in TERMS}
-        return self._observation(feats, self._last_j, terms)
+        return self.template.observation_of(entry, self._knots, feats, self._last_j, terms, 0,
+                                            self._offsets)
 
     def reset(
         self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None
@@ -181,11 +183,7 @@ class UavSplineVectorEnv(VectorEnv):
             raise ResetNeeded("call reset() before step()")
         tp = self.template
         N = self.num_envs
-        a = np.asarray(actions, dtype=np.float64).reshape((N,) + tp.action_space.shape)
-        if not np.isfinite(a).all():
-            i, j = (int(v[0]) for v in np.nonzero(~np.isfinite(a)))
-            raise ValueError(f"actions[{i}][{j}] is {a[i, j]!r}: actions must be finite")
-        a = np.clip(a, -1.0, 1.0)
+        a = check_action(actions, (N,) + tp.action_space.shape, "actions")
         p = e.problem
         self._knots, self._full, self._points = tp.apply_action(
             e, self._knots, self._full, self._offsets, a
@@ -197,7 +195,8 @@ class UavSplineVectorEnv(VectorEnv):
         self._t += 1
         reward, self._last_c = step_reward(tp.reward_mode, j, e.j0, self._last_c)
         self._last_j = j
-        obs = self._observation(e.featurizer(res), j, res.terms)
+        obs = tp.observation_of(e, self._knots, e.featurizer(res), j, res.terms, self._t,
+                                self._offsets)
         done = self._t >= self.max_episode_steps
         infos = self._infos(j, res.terms, done)
         terminated = np.zeros(N, dtype=bool)
@@ -211,20 +210,6 @@ class UavSplineVectorEnv(VectorEnv):
         return obs, np.asarray(reward, dtype=np.float64), terminated, truncated, infos
 
     # --- helpers ---------------------------------------------------------------------------
-
-    def _observation(self, feats: np.ndarray, j: np.ndarray, terms: dict) -> np.ndarray:
-        e = self.entry
-        tp = self.template
-        lay = self.obs_layout
-        N = self.num_envs
-        obs = np.empty((N,) + tp.observation_space.shape, dtype=np.float32)
-        obs[:, lay["knots"]] = 2.0 * self._knots - 1.0
-        obs[:, lay["path"]] = e.path_features.ravel()
-        obs[:, lay["spline"]] = feats.reshape(N, -1)
-        obs[:, lay["global"]] = global_features(e.j0, j, terms, (self._t / self.horizon,))
-        if "offsets" in lay:
-            obs[:, lay["offsets"]] = self._offsets.reshape(N, -1) / tp.max_offset_m
-        return np.clip(obs, -1.0, 1.0, out=obs)
 
     def _infos(self, j: np.ndarray, terms: dict, final: bool) -> dict[str, Any]:
         m = self._masks
@@ -259,22 +244,9 @@ class UavSplineVectorEnv(VectorEnv):
         """``"rgb_array"``: one uint8 (H, W, 3) frame per env."""
         if self.render_mode is None:
             return None
-        from uav_spline_env.bspline import evaluate_batch
-        from uav_spline_env.plotting import figure_to_rgb, plot_scenario
-
         p = self.entry.problem
-        u = np.linspace(0.0, 1.0, 400)
-        frames = []
-        for i, s in enumerate(self.current_splines()):
-            pts = evaluate_batch(s.knots, s.control_points, u, s.degree, 0)[0]
-            fig = plot_scenario(
-                p.scenario,
-                paths={"spline": pts},
-                raw=p.waypoints,
-                title=f"{self.entry.name} env {i} step {self._t}",
-            )
-            frames.append(figure_to_rgb(fig))
-        return tuple(frames)
+        return tuple(render_frame(p, s, f"{self.entry.name} env {i} step {self._t}")
+                     for i, s in enumerate(self.current_splines()))
 
     def close_extras(self, **kwargs: Any) -> None:
         self.template.close()
