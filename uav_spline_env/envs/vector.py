@@ -66,7 +66,10 @@ class UavSplineVectorEnv(VectorEnv):
     Notes
     -----
     ``infos`` holds ``J``, ``J0`` and ``terms`` (dict) as ``(num_envs,)`` arrays with the usual
-    ``_key`` masks; on the final step also ``final_obs`` (``(num_envs, D)``) and ``final_info``.
+    ``_key`` masks. Episodes end together and restart in the same step (``SAME_STEP``
+    autoreset): that step returns the new episode's observation and info, and the ended
+    episode's under ``final_obs`` (``(num_envs, D)``) and ``final_info`` (with the dense
+    metrics when ``info_metrics="final"``).
     """
 
     metadata = {
@@ -171,9 +174,7 @@ class UavSplineVectorEnv(VectorEnv):
         tp = self.template
         tp._np_random = self.np_random  # the template draws with the vector env's generator
         obs = self._start(tp._select(options))
-        return obs, self._infos(
-            self._last_j, {t: np.full(self.num_envs, self.entry.terms0[t]) for t in TERMS}, False
-        )
+        return obs, self._reset_infos()
 
     def step(
         self, actions: np.ndarray
@@ -202,14 +203,22 @@ class UavSplineVectorEnv(VectorEnv):
         terminated = np.zeros(N, dtype=bool)
         truncated = np.full(N, done)
         if done:
-            final = dict(infos)
-            infos["final_obs"], infos["_final_obs"] = obs, self._masks.copy()
-            infos["final_info"], infos["_final_info"] = final, self._masks.copy()
+            # Same-step autoreset, as Gymnasium's: the new episode's obs and info, the ended
+            # one's under final_obs / final_info.
+            final_obs, final_info = obs, infos
             tp._np_random = self.np_random
             obs = self._start(tp.source.sample(self.np_random))
+            infos = self._reset_infos()
+            infos["final_obs"], infos["_final_obs"] = final_obs, self._masks.copy()
+            infos["final_info"], infos["_final_info"] = final_info, self._masks.copy()
         return obs, np.asarray(reward, dtype=np.float64), terminated, truncated, infos
 
     # --- helpers ---------------------------------------------------------------------------
+
+    def _reset_infos(self) -> dict[str, Any]:
+        e = self.entry
+        return self._infos(self._last_j, {t: np.full(self.num_envs, e.terms0[t]) for t in TERMS},
+                           False)
 
     def _infos(self, j: np.ndarray, terms: dict, final: bool) -> dict[str, Any]:
         m = self._masks
@@ -291,10 +300,12 @@ def _sb3_adapter_class() -> type:
             dones = term | trunc
             out = []
             for i in range(self.num_envs):
+                # SB3 reports an ended episode's last step (DummyVecEnv's convention).
+                src = infos["final_info"] if dones[i] else infos
                 d = {
-                    "J": float(infos["J"][i]),
-                    "J0": float(infos["J0"][i]),
-                    "terms": {t: float(v[i]) for t, v in infos["terms"].items()},
+                    "J": float(src["J"][i]),
+                    "J0": float(src["J0"][i]),
+                    "terms": {t: float(v[i]) for t, v in src["terms"].items()},
                 }
                 if dones[i]:
                     d["terminal_observation"] = infos["final_obs"][i]

@@ -88,15 +88,17 @@ def test_vector_env_matches_single_envs(mode: str) -> None:
         outs = [e.step(a) for e, a in zip(singles, acts, strict=True)]
         final = np.stack([o[0] for o in outs])
         got = vinfo["final_obs"] if t == H - 1 else vo
+        info = vinfo["final_info"] if t == H - 1 else vinfo
         # Batched and single-spline evaluation agree to rounding.
         np.testing.assert_allclose(got, final, atol=2e-5)
         np.testing.assert_allclose(vr, [o[1] for o in outs], rtol=1e-9, atol=1e-9)
-        np.testing.assert_allclose(vinfo["J"], [o[4]["J"] for o in outs], rtol=1e-9)
+        np.testing.assert_allclose(info["J"], [o[4]["J"] for o in outs], rtol=1e-9)
         assert not vterm.any()
         assert (vtrunc == (t == H - 1)).all()
         assert venv.observation_space.contains(vo)
-    # Same-step autoreset: the returned observation starts the next episode.
+    # Same-step autoreset: the returned observation and info start the next episode.
     assert (vo[:, venv.obs_layout["global"]][:, -1] == 0).all()
+    np.testing.assert_array_equal(vinfo["J"], vinfo["J0"])
 
 
 def test_vector_env_nan_action_names_index() -> None:
