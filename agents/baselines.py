@@ -15,7 +15,6 @@ import numpy as np
 from scipy.interpolate import make_splprep
 
 from agents.solver import make_solution
-from uav_spline_env.bspline import Spline, fit_control_points
 from uav_spline_env.problem import Problem
 from uav_spline_env.solution import Solution
 
@@ -113,8 +112,5 @@ class FitpackSolver:
 
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
-        interior = fitpack_knots(problem, self.smoothing_m)
-        knots = problem.full_knots(interior)
-        c = fit_control_points(knots, problem.params, problem.waypoints, problem.degree)
-        spline = Spline(knots, c, problem.degree)
+        spline = problem.spline_from_knots(fitpack_knots(problem, self.smoothing_m))
         return make_solution(problem, self.name, spline, time.perf_counter() - t0, 1, seed)

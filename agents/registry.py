@@ -14,7 +14,7 @@ from importlib import import_module
 
 from agents.solver import Solver
 
-__all__ = ["METHODS", "SolverUnavailable", "available_methods", "make_solver"]
+__all__ = ["METHODS", "SolverUnavailable", "make_solver", "registered_methods"]
 
 #: Method name -> ``"module:factory"``; the factory takes keyword options and returns a Solver.
 METHODS: dict[str, str] = {
@@ -43,8 +43,9 @@ class SolverUnavailable(RuntimeError):
     """
 
 
-def available_methods() -> list[str]:
-    """Registered method names, in registry order."""
+def registered_methods() -> list[str]:
+    """Registered method names, in registry order (available here or not: see
+    :class:`SolverUnavailable`)."""
     return list(METHODS)
 
 

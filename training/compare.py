@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.registry import SolverUnavailable, available_methods, make_solver
+from agents.registry import SolverUnavailable, make_solver, registered_methods
 from agents.solver import Solver
 from training.arguments import positive_int
 from training.errors import InputError, check_output
@@ -131,7 +131,7 @@ def resolve_methods(spec: str | None) -> list[str]:
     InputError
         An unknown or unavailable method was asked for by name.
     """
-    registered = available_methods()
+    registered = registered_methods()
     if spec is None:
         methods = []
         for name in registered:

@@ -5,6 +5,7 @@ All figures use matplotlib's Agg canvas (no display) and are written as PNG.
 
 from __future__ import annotations
 
+import io
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -13,6 +14,8 @@ import numpy as np
 
 from uav_spline_env.bspline import Spline
 from uav_spline_env.cost import menger_curvature
+from uav_spline_env.io import write_bytes_atomic
+from uav_spline_env.metrics import curvature
 from uav_spline_env.plotting import plot_scenario
 from uav_spline_env.solution import Solution
 from uav_spline_env.world import Scenario
@@ -51,17 +54,16 @@ def curvature_profile(spline: Spline, n: int = FIGURE_SAMPLES) -> tuple[np.ndarr
         kappa = menger_curvature(pts)
     else:
         u = np.linspace(0.0, 1.0, n)
-        pts, V, A = spline(u), spline(u, 1), spline(u, 2)
-        sp = np.linalg.norm(V, axis=1)
-        kappa = np.divide(np.linalg.norm(np.cross(V, A), axis=1), sp**3,
-                          out=np.zeros_like(sp), where=sp > 1e-9)
+        pts = spline(u)
+        kappa = curvature(spline(u, 1), spline(u, 2))
     s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
     return s, kappa
 
 
 def _save(fig, path: str | os.PathLike) -> None:
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
+    buf = io.BytesIO()
+    fig.savefig(buf, format=Path(path).suffix.lstrip(".") or "png")
+    write_bytes_atomic(path, buf.getvalue())
 
 
 def paths_figure(

@@ -48,9 +48,11 @@ from uav_spline_env.world import Box, Cylinder, Obstacle, Scenario
 __all__ = [
     "ScenarioError",
     "load_scenario",
+    "obstacle_to_dict",
     "save_scenario",
     "scenario_from_dict",
     "scenario_to_dict",
+    "write_bytes_atomic",
     "write_text_atomic",
 ]
 
@@ -405,19 +407,24 @@ def _umask() -> int:
 
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` so that ``path`` never holds a partial file.
+    """Write ``text`` (UTF-8, as is: no newline translation) with :func:`write_bytes_atomic`."""
+    write_bytes_atomic(path, text.encode("utf-8"))
 
-    The text goes to a temporary file in the same folder (created if missing), is flushed to
-    disk, gets the permissions a plain ``open`` would give (``0o666`` less the umask), and is
-    renamed over ``path``. Written as is (no newline translation). Every output file of the
-    project (scenarios, solutions, tables, configs) is written this way.
+
+def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` so that ``path`` never holds a partial file.
+
+    The bytes go to a temporary file in the same folder (created if missing), are flushed to
+    disk, get the permissions a plain ``open`` would give (``0o666`` less the umask), and are
+    renamed over ``path``. Every output file of the project (scenarios, solutions, tables,
+    configs, figures, plan caches) is written this way.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         os.chmod(tmp, 0o666 & ~_umask())

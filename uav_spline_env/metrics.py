@@ -20,7 +20,7 @@ from uav_spline_env.config import UavLimits
 from uav_spline_env.cost import menger_curvature
 from uav_spline_env.world import Scenario
 
-__all__ = ["METRIC_SAMPLES", "Metrics", "compute_metrics"]
+__all__ = ["METRIC_SAMPLES", "Metrics", "compute_metrics", "curvature"]
 
 #: Uniform parameter samples for the metrics (the knots are added to them); the extremes
 #: (least clearance, largest curvature) are then refined locally, so a finer grid changes
@@ -93,7 +93,7 @@ def compute_metrics(scenario: Scenario, spline: Spline, limits: UavLimits) -> Me
         # Refined like the clearance: a near-stall of the parametrisation can hide a sharp
         # hook between samples.
         max_kappa = -_refined_min(
-            lambda t: -_kappa(*evaluate_batch(knots, c, t, k, 2)[1:]), u, -_kappa(V, A)
+            lambda t: -curvature(*evaluate_batch(knots, c, t, k, 2)[1:]), u, -curvature(V, A)
         )
         max_kappa = max(max_kappa, _reversal_curvature(X, V, sp))
         max_speed = float(sp.max() / T)
@@ -112,9 +112,20 @@ def compute_metrics(scenario: Scenario, spline: Spline, limits: UavLimits) -> Me
     )
 
 
-def _kappa(V: np.ndarray, A: np.ndarray) -> np.ndarray:
-    """``|V x A| / |V|^3`` from dot products (np.cross and norms over a trailing axis of
-    3 are slow); 0 where the curve stalls."""
+def curvature(V: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """Curvature ``|V x A| / |V|^3`` of a curve from its first and second derivatives.
+
+    Parameters
+    ----------
+    V, A : ndarray, shape (..., 3)
+        ``C'(u)`` and ``C''(u)``.
+
+    Returns
+    -------
+    ndarray, shape (...)
+        1/m; 0 where the curve stalls (``|V| <= 1e-12``). From dot products: ``np.cross``
+        and norms over a trailing axis of 3 are slow.
+    """
     VV = np.einsum("...i,...i->...", V, V)
     VA = np.einsum("...i,...i->...", V, A)
     AA = np.einsum("...i,...i->...", A, A)

@@ -47,12 +47,12 @@ import dataclasses
 import functools
 import hashlib
 import heapq
+import io
 import itertools
 import json
 import logging
 import math
 import os
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -60,7 +60,7 @@ from pathlib import Path
 import numpy as np
 import scipy.ndimage
 
-from uav_spline_env.io import obstacle_to_dict
+from uav_spline_env.io import obstacle_to_dict, write_bytes_atomic
 from uav_spline_env.world import Cylinder, Obstacle, ObstacleField, Scenario
 
 __all__ = [
@@ -241,16 +241,14 @@ def write_packaged_plans(scenarios, path: Path = PACKAGED_PLANS) -> int:
     """
     config = PlannerConfig()
     plans = {cache_key(s, config): plan_path(s, config) for s in scenarios}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz")
-    os.close(fd)
+    buf = io.BytesIO()
     np.savez_compressed(
-        tmp,
+        buf,
         keys=np.array(list(plans)),
         ends=np.cumsum([len(v) for v in plans.values()]),
         points=np.concatenate(list(plans.values())),
     )
-    os.replace(tmp, path)
+    write_bytes_atomic(path, buf.getvalue())
     return len(plans)
 
 
@@ -345,21 +343,12 @@ def _load_cached(path: Path, scenario: Scenario) -> np.ndarray | None:
 
 
 def _store_cached(path: Path, arr: np.ndarray) -> None:
-    tmp_name = None
+    buf = io.BytesIO()
+    np.save(buf, arr, allow_pickle=False)
     try:
-        with tempfile.NamedTemporaryFile(
-            dir=path.parent, prefix=path.stem + ".", suffix=".tmp", delete=False
-        ) as tmp:
-            tmp_name = tmp.name
-            np.save(tmp, arr, allow_pickle=False)
-        os.replace(tmp_name, path)
-    except OSError as exc:
+        write_bytes_atomic(path, buf.getvalue())
+    except OSError as exc:  # a cache: the plan is still returned
         logger.warning("could not write plan cache file %s (%s)", path, exc)
-        if tmp_name is not None:
-            try:
-                os.unlink(tmp_name)
-            except OSError:
-                pass
 
 
 # --------------------------------------------------------------------------------------------

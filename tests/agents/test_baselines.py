@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from agents.registry import available_methods, make_solver
+from agents.registry import make_solver, registered_methods
 from uav_spline_env.problem import Problem
 from uav_spline_env.scenarios import suite
 
@@ -14,7 +14,7 @@ def problems():
 
 
 def test_registry_knows_the_baselines():
-    assert {"polyline", "uniform", "chord", "fitpack"} <= set(available_methods())
+    assert {"polyline", "uniform", "chord", "fitpack"} <= set(registered_methods())
     with pytest.raises(KeyError, match="unknown method"):
         make_solver("nope")
 

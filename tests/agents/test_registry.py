@@ -6,7 +6,7 @@ import sys
 import pytest
 
 from agents import registry
-from agents.registry import METHODS, SolverUnavailable, available_methods, make_solver
+from agents.registry import METHODS, SolverUnavailable, make_solver, registered_methods
 from agents.search import RandomSearchSolver
 
 PLAIN = ("polyline", "uniform", "chord", "fitpack", "chord+refine", "ga", "ga+refine", "cmaes",
@@ -16,10 +16,10 @@ LEARNED = ("ppo", "ppo-greedy", "ppo+refine", "ppo+ga", "ppo-refine-env")
 
 
 def test_methods_are_listed_in_registry_order():
-    names = available_methods()
+    names = registered_methods()
     assert names == list(METHODS) and set(PLAIN + LEARNED) <= set(names)
     names.append("ghost")  # a copy: the registry is unchanged
-    assert "ghost" not in available_methods()
+    assert "ghost" not in registered_methods()
 
 
 @pytest.mark.parametrize("name", PLAIN)

@@ -5,7 +5,7 @@ import pytest
 
 from agents import registry
 from agents.ga import GAConfig, GARefineSolver
-from agents.registry import SolverUnavailable, available_methods, make_solver
+from agents.registry import SolverUnavailable, make_solver, registered_methods
 from agents.search import CMAESSolver, RandomSearchSolver
 from uav_spline_env.problem import Problem
 from uav_spline_env.scenarios import wall_gap
@@ -24,7 +24,7 @@ def chord_j(problem) -> float:
 
 
 def test_registry_has_the_new_methods_with_equal_budgets():
-    assert set(NEW) <= set(available_methods())
+    assert set(NEW) <= set(registered_methods())
     for name in NEW:
         assert make_solver(name).name == name
     ga = make_solver("ga").config

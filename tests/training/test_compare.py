@@ -178,7 +178,7 @@ def test_out_below_a_file_exits_2(scenario_dir, tmp_path, capsys):
     assert "afile is a file" in capsys.readouterr().err
 
 
-def test_unavailable_methods_are_left_out_of_the_default_list(monkeypatch, caplog):
+def test_unregistered_methods_are_left_out_of_the_default_list(monkeypatch, caplog):
     monkeypatch.setitem(registry.METHODS, "ghost", "agents.no_such_module:Ghost")
     methods = compare.resolve_methods(None)
     assert "ghost" not in methods and "chord" in methods

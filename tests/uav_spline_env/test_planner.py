@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import os
 
 import numpy as np
 import pytest
@@ -287,6 +288,9 @@ def test_disk_cache_hit_does_not_replan(monkeypatch, tmp_path):
     files = list((tmp_path / "plans").glob("*.npy"))
     assert len(files) == 1
     assert not list((tmp_path / "plans").glob("*.tmp"))
+    umask = os.umask(0)
+    os.umask(umask)
+    assert files[0].stat().st_mode & 0o777 == 0o666 & ~umask  # shareable, as any output
     planner.clear_memory_cache()
 
     def fail(*args, **kwargs):
