@@ -47,10 +47,14 @@ from uav_spline_env.problem import Problem
 from uav_spline_env.solution import Solution
 
 __all__ = [
+    "ESCALATION_GROWTH",
+    "ESCALATION_STEPS",
+    "Attempt",
     "ChordRefineSolver",
     "RefineConfig",
     "RefineResult",
     "best_of",
+    "better",
     "escalate",
     "escalation",
     "refine",

@@ -41,7 +41,7 @@ from scipy.interpolate import make_lsq_spline
 import uav_spline_env  # noqa: F401 - registers the envs
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from cost_eval import straightforward_cost  # noqa: E402
+from cost_eval import straightforward_cost
 
 from uav_spline_env.envs.scenario_source import prepare
 from uav_spline_env.metrics import compute_metrics

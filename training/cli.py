@@ -1,7 +1,7 @@
 """The ``uav-spline`` command line.
 
-Exit status: 0 on success, 2 on bad input (one line on stderr, nothing written), 1 on an
-internal error.
+Exit status: 0 on success, 2 on bad input (one line on stderr, nothing written), 130 when
+interrupted (Ctrl-C or SIGTERM; finished work is kept), 1 on an internal error.
 """
 
 from __future__ import annotations
@@ -11,10 +11,13 @@ import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import TYPE_CHECKING, NoReturn
 
 from training.arguments import n_control_int, seed_int
 from training.errors import InputError, check_output
+
+if TYPE_CHECKING:
+    from uav_spline_env.solution import Solution
 
 __all__ = ["main"]
 
@@ -65,7 +68,7 @@ def _smooth(args: argparse.Namespace) -> int:
     return 0
 
 
-def format_summary(solution) -> str:
+def format_summary(solution: Solution) -> str:
     """A few lines: metrics, J and its terms, collision-free."""
     m = solution.evaluation.metrics
     ev = solution.evaluation
@@ -163,7 +166,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"uav-spline {args.command}: interrupted", file=sys.stderr)
         return 130
-    except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
+    except Exception as exc:
         logging.getLogger(__name__).debug("internal error", exc_info=True)
         print(
             f"uav-spline {args.command}: internal error: {type(exc).__name__}: {exc}",

@@ -12,8 +12,10 @@ processes and writes, under ``--out``:
   ``figures/<scenario>__curvature.png`` (curvature along arc length against kappa_max) and
   ``figures/convergence.png`` (best J of the GA, CMA-ES and random search), for seed 0.
 
-A run whose row and solution file both exist is skipped, so rerunning an interrupted sweep with
-the same ``--out`` finishes only what is missing. The default (no arguments) is the ``default``
+A run whose solution file exists, reads back and was made from the same inputs (scenario,
+raw track, solver settings and seed: :func:`inputs_digest`) is skipped, its row rebuilt from
+the file if missing; so rerunning an interrupted sweep with the same ``--out`` finishes only
+what is missing. The default (no arguments) is the ``default``
 suite (``paper5`` plus the fixed layouts) with every available method. Methods whose optional
 requirements are missing (:class:`agents.registry.SolverUnavailable`) are left out of the
 default list with a logged note.

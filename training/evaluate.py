@@ -12,9 +12,14 @@ its episode, as ``ppo-refine-env`` does. ``--csv FILE`` also writes the rows.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from training.errors import InputError, check_output
+
+if TYPE_CHECKING:
+    from uav_spline_env.world import Scenario
 
 __all__ = ["add_arguments", "evaluate_policy", "run"]
 
@@ -30,7 +35,9 @@ def _scenarios(spec: str, n: int):
     return [s for s, _ in scenario_sources(spec, "--scenarios")]
 
 
-def evaluate_policy(model_dir: Path, scenarios, samples: int = 1) -> list[dict[str, object]]:
+def evaluate_policy(
+    model_dir: Path, scenarios: Sequence[Scenario], samples: int = 1
+) -> list[dict[str, object]]:
     """One row per scenario: the policy's solution metrics and the chord baseline's J."""
     from agents.baselines import ChordSolver
     from agents.learned import PPORefineEnvSolver, PPOSolver, load_policy

@@ -6,11 +6,16 @@ import signal
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import VecEnv
 
 __all__ = ["ignore_stop_signals", "sigint_ignored", "sigterm_as_interrupt", "stop_workers"]
 
 
-def _raise_interrupt(signum, frame):  # noqa: ARG001 - signal handler signature
+def _raise_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
@@ -50,7 +55,7 @@ def sigint_ignored() -> Iterator[None]:
         signal.signal(signal.SIGINT, old)
 
 
-def ignore_stop_signals(env):
+def ignore_stop_signals(env: gym.Env) -> gym.Env:
     """Make the current process (a ``SubprocVecEnv`` worker) ignore SIGINT and SIGTERM.
 
     Used as ``make_vec_env``'s ``wrapper_class``, so it runs in each worker as its env is
@@ -63,7 +68,7 @@ def ignore_stop_signals(env):
     return env
 
 
-def stop_workers(venv) -> None:
+def stop_workers(venv: VecEnv) -> None:
     """Kill the worker processes of a ``SubprocVecEnv`` (inside any wrappers) at once.
 
     After an interrupt, a graceful ``close()`` can deadlock: the interrupt may have come

@@ -65,19 +65,24 @@ class TrainConfig:
     env_id : str
         A registered id, e.g. ``"UavSplinePlace-v0"``.
     timesteps : int
-        Total environment steps to reach (a resumed run continues up to this number).
+        Total environment steps to reach (a resumed run continues up to this number;
+        default 2048).
     seed : int
+        Default 0.
     n_envs : int
-        Parallel environments (``SubprocVecEnv`` when > 1).
+        Parallel environments (default 2).
     out : Path
+        Run folder (default ``runs/train``).
     eval_freq : int
-        Environment steps between evaluations on the test split.
+        Environment steps between evaluations on the test split (default 10,000).
     checkpoint_freq : int
-        Environment steps between checkpoints.
+        Environment steps between checkpoints (default 10,000).
     eval_episodes : int
+        Test-split scenarios per evaluation (default 32).
     hyperparams : Path or None
         rl-zoo3 YAML file; default ``hyperparams/<algo>.yml``.
     progress_bar : bool
+        SB3's progress bar (default True).
     vec_env : str
         ``"subproc"`` (default: one process per environment) or ``"dummy"`` (all in this
         process; faster on two cores, where the per-step policy call dominates).

@@ -3,6 +3,6 @@
 __version__ = "0.1.0"
 
 # Gymnasium 1.x loads no plugin entry points: register the envs on import (idempotent).
-from uav_spline_env.envs import register_envs as _register_envs  # noqa: E402
+from uav_spline_env.envs import register_envs as _register_envs
 
 _register_envs()

@@ -99,7 +99,7 @@ class CostConfig:
         J takes at least this many samples per knot span (default 16), so a spline with
         many control points (an escalated one: up to 162) is not scored between its samples:
         ``max(n_samples, samples_per_span * (n_control - degree))``; 14 control points keep
-        256.
+        256, and 0 keeps ``n_samples`` for any count.
     data_scale_m : float
         Deviation that costs 1 in the data term (RMS distance to the raw waypoints), m
         (default 10).
@@ -124,7 +124,7 @@ class CostConfig:
     airspace_scale_m: float = 1.0
 
     def __post_init__(self) -> None:
-        for name, least in (("n_samples", 2), ("samples_per_span", 1)):
+        for name, least in (("n_samples", 2), ("samples_per_span", 0)):
             value = getattr(self, name)
             if not (isinstance(value, Integral) and value >= least):
                 raise ValueError(f"CostConfig.{name} must be an integer >= {least}, got {value!r}")

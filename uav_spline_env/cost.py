@@ -46,7 +46,7 @@ from uav_spline_env.bspline import Spline, basis_matrices, evaluate_batch
 if TYPE_CHECKING:
     from uav_spline_env.problem import Problem
 
-__all__ = ["TERMS", "CostResult", "cost", "cost_and_gradient", "menger_curvature"]
+__all__ = ["TERMS", "CostResult", "cost", "cost_and_gradient", "gradient_bases", "menger_curvature"]
 
 #: Names of the terms of J, in the order of the solution file.
 TERMS = ("data", "curvature", "dynamics", "length", "knots", "obstacle")
@@ -311,7 +311,7 @@ def cost_and_gradient(
     control_points : ndarray, shape (n, 3)
     mats : list of ndarray
         ``[B_0, B_1, B_2]`` at ``problem.sample_params`` and ``B_w`` at ``problem.params``
-        (from :meth:`Problem.gradient_bases`), fixed while the knots are fixed.
+        (from :func:`gradient_bases`), fixed while the knots are fixed.
 
     Returns
     -------

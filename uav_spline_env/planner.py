@@ -67,7 +67,9 @@ __all__ = [
     "PlannerConfig",
     "PlanningError",
     "cache_dir",
+    "cache_key",
     "clear_memory_cache",
+    "densify",
     "plan_path",
     "raw_waypoints",
 ]
@@ -155,7 +157,7 @@ class PlanningError(ValueError):
 _MEMORY_CACHE: dict[str, np.ndarray] = {}
 
 
-def plan_path(scenario: Scenario, config: PlannerConfig = PlannerConfig()) -> np.ndarray:  # noqa: B008
+def plan_path(scenario: Scenario, config: PlannerConfig = PlannerConfig()) -> np.ndarray:
     """Plan the raw jagged polyline from start to goal.
 
     Parameters
@@ -252,7 +254,7 @@ def write_packaged_plans(scenarios, path: Path = PACKAGED_PLANS) -> int:
     return len(plans)
 
 
-def raw_waypoints(scenario: Scenario, config: PlannerConfig = PlannerConfig()) -> np.ndarray:  # noqa: B008
+def raw_waypoints(scenario: Scenario, config: PlannerConfig = PlannerConfig()) -> np.ndarray:
     """The raw track of a scenario: its own waypoints if it has them, else the planned one.
 
     Parameters
@@ -290,7 +292,7 @@ def cache_key(scenario: Scenario, config: PlannerConfig) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def cache_dir(config: PlannerConfig = PlannerConfig()) -> Path:  # noqa: B008
+def cache_dir(config: PlannerConfig = PlannerConfig()) -> Path:
     """The disk-cache directory that ``config`` selects (it may not exist yet)."""
     if config.cache_dir is not None:
         return Path(config.cache_dir).expanduser()

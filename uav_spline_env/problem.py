@@ -212,7 +212,7 @@ class Problem:
 
     def polyline(self) -> Spline:
         """The raw track as a degree-1 spline through the waypoints (at ``params``)."""
-        # Chord parameters with repeated points removed so the knots stay increasing.
+        # The waypoints' parameters with repeated points removed so the knots stay increasing.
         keep = np.r_[True, np.diff(self.params) > 0]
         u = self.params[keep]
         knots = np.r_[0.0, u, 1.0]

@@ -32,13 +32,14 @@ __all__ = [
     "BOUNDS",
     "BUFFER",
     "GOAL",
-    "START",
     "SPLITS",
+    "START",
     "SUITES",
     "TEST_SEEDS",
     "TRAIN_SEEDS",
     "bank",
     "city_grid",
+    "default_suite",
     "paper_like",
     "scenario_sources",
     "suite",
@@ -207,7 +208,7 @@ def city_grid() -> Scenario:
 def tower_field() -> Scenario:
     """Staggered rows of thin-to-medium towers across the start-goal corridor.
 
-    Rows every 150 m along the start-goal line (from 250 m to 2450 m), towers every 120 m
+    Rows every 150 m along the start-goal line (from 250 m to 2350 m), towers every 120 m
     across it (|offset| <= 300 m, odd rows shifted by 60 m); radius 15-45 m and height
     200-480 m by a fixed pattern. Towers that would leave the bounds or crowd the start or goal
     are left out. Neighbours are >= 39 m apart surface to surface.

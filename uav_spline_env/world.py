@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-__all__ = ["Box", "Cylinder", "ObstacleField", "Scenario"]
+__all__ = ["Box", "ClearanceBand", "Cylinder", "Obstacle", "ObstacleField", "Scenario"]
 
 #: Most cells a side of a :class:`ClearanceBand` grid (bounds the memory of far-flung obstacles).
 MAX_BAND_CELLS = 256

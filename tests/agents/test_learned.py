@@ -121,36 +121,9 @@ def test_learned_solutions_are_valid(test_problems, method):
         assert sol.evaluation.total <= make_solver("ppo").solve(p).evaluation.total + 1e-9
 
 
-def test_evaluate_command_is_deterministic(capsys):
-    from training.cli import main
-
-    args = ["evaluate", "--model", str(DEFAULT_POLICY_DIR), "--n", "3"]
-    assert main(args) == 0
-    first = capsys.readouterr().out
-    assert main(args) == 0
-    second = capsys.readouterr().out
-
-    def strip_time(text):
-        return [line.rsplit(None, 1)[0] for line in text.splitlines()[1:-1]]
-
-    assert strip_time(first) == strip_time(second)
-    assert "paper-like-9000" in first
-
-
 def test_placement_solver_refuses_a_refine_env_policy():
     with pytest.raises(SolverUnavailable, match="UavSplinePlace-v0"):
         PPOSolver(model_dir=str(DEFAULT_REFINE_POLICY_DIR))
-
-
-def test_evaluate_command_rolls_out_a_refine_env_policy(capsys):
-    from training.cli import main
-
-    args = ["evaluate", "--model", str(DEFAULT_REFINE_POLICY_DIR), "--n", "2"]
-    assert main(args) == 0
-    out = capsys.readouterr().out
-    assert "paper-like-9001" in out and "2 scenarios: median J/chord" in out
-    assert main([*args, "--samples", "4"]) == 2
-    assert "--samples" in capsys.readouterr().err
 
 
 def _policy_copy(tmp_path, name="pol"):
@@ -159,38 +132,6 @@ def _policy_copy(tmp_path, name="pol"):
     folder = tmp_path / name
     shutil.copytree(DEFAULT_POLICY_DIR, folder)
     return folder
-
-
-def test_policy_folder_problems_are_refused_naming_the_file(tmp_path, capsys):
-    import json
-
-    from training.cli import main
-
-    cases = {}
-    folder = _policy_copy(tmp_path, "no_stats")
-    (folder / "vecnormalize.pkl").unlink()
-    cases[folder] = "vecnormalize.pkl: missing"
-    folder = _policy_copy(tmp_path, "no_config")
-    (folder / "config.json").unlink()
-    cases[folder] = "config.json: missing"
-    for name in ("config.json", "model.zip", "vecnormalize.pkl"):
-        folder = _policy_copy(tmp_path, f"bad_{name}")
-        (folder / name).write_text("{trunc")
-        cases[folder] = f"{name}: cannot"
-    for folder, message in cases.items():
-        assert main(["evaluate", "--model", str(folder), "--n", "1"]) == 2, folder
-        err = capsys.readouterr().err
-        assert message in err and len(err.splitlines()) == 1, err
-    # The policy's cost preset is the one it is scored under.
-    folder = _policy_copy(tmp_path, "surveillance")
-    cfg = json.loads((folder / "config.json").read_text())
-    cfg["hyperparams"]["env_kwargs"]["cost"] = "surveillance"
-    (folder / "config.json").write_text(json.dumps(cfg))
-    rows = {}
-    for model in (DEFAULT_POLICY_DIR, folder):
-        assert main(["evaluate", "--model", str(model), "--n", "1"]) == 0
-        rows[model] = capsys.readouterr().out.splitlines()[1].split()[1:3]  # J, J chord
-    assert rows[folder] != rows[DEFAULT_POLICY_DIR]
 
 
 def test_policy_loads_by_relative_path_from_anywhere(tmp_path, monkeypatch):

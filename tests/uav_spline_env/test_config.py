@@ -31,7 +31,7 @@ def test_presets_and_overrides():
     ("make", "message"),
     [
         (lambda: CostConfig(n_samples=1), "CostConfig.n_samples must be an integer >= 2"),
-        (lambda: CostConfig(samples_per_span=0), "CostConfig.samples_per_span"),
+        (lambda: CostConfig(samples_per_span=-1), "CostConfig.samples_per_span"),
         (lambda: CostConfig(clearance_margin_m=0.0), "CostConfig.clearance_margin_m must be > 0"),
         (lambda: CostConfig(airspace_scale_m=float("inf")), "CostConfig.airspace_scale_m"),
         (lambda: UavLimits(v_min_mps=float("nan")), "UavLimits.v_min_mps must be > 0"),

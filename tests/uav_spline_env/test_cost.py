@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from uav_spline_env.bspline import Spline
 from uav_spline_env.config import PRESETS, CostConfig, CostWeights, preset
 from uav_spline_env.cost import TERMS, cost, cost_and_gradient, gradient_bases, menger_curvature
 from uav_spline_env.problem import Problem
@@ -36,8 +37,9 @@ def test_gradient_matches_finite_differences(fixture, request):
     # A curve pushed out of the airspace near the start exercises the airspace penalty.
     out = c.copy()
     out[1] -= [60.0, 60.0, 0.0]
-    assert pb.scenario.bounds_distance(pb.spline_from_knots(pb.chord_knots())(
-        np.linspace(0, 0.05, 50))).min() > -1e-9
+    u = np.linspace(0, 0.05, 50)
+    assert pb.scenario.bounds_distance(Spline(knots, c)(u)).min() > -1e-9
+    assert pb.scenario.bounds_distance(Spline(knots, out)(u)).min() < -1.0
     J_out, g_out = cost_and_gradient(pb, knots, out, mats)
     assert J_out == pytest.approx(pb.cost(knots, out).total[0], rel=1e-10)
     assert J_out > J

@@ -6,15 +6,20 @@ import numpy as np
 import pytest
 from scipy.interpolate import BSpline
 
-from agents.registry import make_solver
+from uav_spline_env.evaluation import evaluate
 from uav_spline_env.problem import Problem
 from uav_spline_env.scenarios import wall_gap
-from uav_spline_env.solution import SolutionError, read_solution, write_solution
+from uav_spline_env.solution import Solution, SolutionError, read_solution, write_solution
 
 
 @pytest.fixture(scope="module")
 def solution():
-    return make_solver("chord").solve(Problem.from_scenario(wall_gap()), seed=3)
+    # Built here, not by a solver from agents: the library's tests use the library alone.
+    problem = Problem.from_scenario(wall_gap())
+    spline = problem.spline_from_knots(problem.chord_knots())
+    return Solution(scenario=problem.scenario.name, method="chord", spline=spline,
+                    evaluation=evaluate(problem, spline), compute_time_s=0.001, evaluations=1,
+                    seed=3, history=(1.5,))
 
 
 def test_round_trip_and_scipy_reproduces_the_curve(solution, tmp_path):

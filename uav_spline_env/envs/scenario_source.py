@@ -50,6 +50,7 @@ __all__ = [
     "as_scenario",
     "cost_config_from",
     "gap_features",
+    "path_features",
     "prepare",
     "prepare_problem",
 ]

@@ -31,6 +31,7 @@ from uav_spline_env.problem import Problem
 
 __all__ = [
     "ACTION_MODES",
+    "DEFAULT_HORIZON",
     "INFO_METRICS",
     "REWARD_CLIP",
     "REWARD_MODES",
@@ -58,7 +59,7 @@ DEFAULT_HORIZON = 50
 _RENDER_SAMPLES = 400
 
 
-def log_cost_ratio(j, j0: float):
+def log_cost_ratio(j: float | np.ndarray, j0: float) -> float | np.ndarray:
     """``log(j0 / j)`` clipped to ``[-REWARD_CLIP, REWARD_CLIP]``: 0 at the chord fit.
 
     ``j`` is a float (the result is a float) or an array, one entry per env.
@@ -68,7 +69,9 @@ def log_cost_ratio(j, j0: float):
     return np.clip(np.log(j0 / j), -REWARD_CLIP, REWARD_CLIP)
 
 
-def step_reward(mode: str, j, j0: float, last_c=0.0) -> tuple[Any, Any]:
+def step_reward(
+    mode: str, j: float | np.ndarray, j0: float, last_c: float | np.ndarray = 0.0
+) -> tuple[float | np.ndarray, float | np.ndarray]:
     """The reward of a step that reaches cost ``j``, and the new ``log(J0 / J)``.
 
     Parameters
@@ -97,7 +100,7 @@ def step_reward(mode: str, j, j0: float, last_c=0.0) -> tuple[Any, Any]:
 
 
 def global_features(
-    j0: float, j, terms: dict[str, Any], extra: Sequence[float] = ()
+    j0: float, j: float | np.ndarray, terms: dict[str, Any], extra: Sequence[float] = ()
 ) -> list[float] | np.ndarray:
     """``[log J0, log J/J0, terms..., *extra]`` squashed into [-1, 1] (see the class docs).
 

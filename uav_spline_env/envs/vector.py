@@ -14,7 +14,7 @@ returned observation is the new episode's, the old one is in ``info["final_obs"]
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from gymnasium.error import ResetNeeded
@@ -34,6 +34,9 @@ from uav_spline_env.envs.uav_spline import (
     render_frame,
     step_reward,
 )
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.vec_env import VecEnv
 
 __all__ = ["UavSplineVectorEnv", "to_sb3"]
 
@@ -261,7 +264,7 @@ class UavSplineVectorEnv(VectorEnv):
         self.template.close()
 
 
-def to_sb3(venv: UavSplineVectorEnv):
+def to_sb3(venv: UavSplineVectorEnv) -> VecEnv:
     """A stable-baselines3 ``VecEnv`` over a :class:`UavSplineVectorEnv`.
 
     Dones are ``terminated | truncated``; ``infos[i]`` holds ``J``, ``J0``, ``terms`` and, on
