@@ -117,7 +117,8 @@ class RefineResult:
     obstacle_weight : float
         Obstacle weight of the pass that produced ``spline`` (the original one for the input).
     history : tuple of float
-        Original J of the input and after each pass.
+        J of the kept candidate (safe first, then lowest J) after the input and each pass;
+        the last entry is ``cost``.
     """
 
     spline: Spline
@@ -260,7 +261,6 @@ def refine(problem: Problem, spline: Spline, config: RefineConfig | None = None)
 
     J0 = original_cost(c0)
     candidates = [(J0, exact_safe(c0), c0, weights.obstacle)]
-    history = [J0]
     evaluations = 1
     c = c0
     retries = 0
@@ -284,13 +284,18 @@ def refine(problem: Problem, spline: Spline, config: RefineConfig | None = None)
             evaluations += k
         J = original_cost(c)
         ok = exact_safe(c)
-        history.append(J)
         candidates.append((J, ok, c, w_obs))
         retries = attempt
         if ok:
             break
-    free = [cand for cand in candidates if cand[1]]
-    J, ok, c, w_obs = min(free or candidates, key=lambda cand: cand[0])
+    # The kept candidate after each attempt: safe first, then lowest J (the returned one last).
+    history = []
+    kept = candidates[0]
+    for cand in candidates:
+        if (not cand[1], cand[0]) < (not kept[1], kept[0]):
+            kept = cand
+        history.append(kept[0])
+    J, ok, c, w_obs = kept
     if not ok:
         logger.info("refine on %s: still not safe after %d retries (J %.4g)",
                     problem.scenario.name, retries, J)

@@ -162,7 +162,9 @@ def _file_stem(name: str) -> str:
     """A scenario or method name made safe for a file name, and unique: a name that had to be
     changed (other characters, or longer than 64) gets a digest of itself appended, so
     ``"a b"`` and ``"a_b"`` do not share files."""
+    # A leading dot would hide the file from `ls` and glob("*").
     stem = re.sub(r"[^A-Za-z0-9_.+-]", "_", name)[:64]
+    stem = "_" + stem[1:] if stem.startswith(".") else stem
     if stem == name:
         return stem
     return f"{stem}-{hashlib.sha256(name.encode()).hexdigest()[:8]}"
@@ -356,7 +358,10 @@ def run(args: argparse.Namespace) -> int:
             problems[s.name] = Problem.from_scenario(s)
         except PlanningError as exc:
             raise PlanningError(f"{source}: {exc}") from None
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out: cannot create {out} ({exc.strerror or exc})") from None
     csv_path = out / "results.csv"
     rows = read_rows(csv_path)
     solvers = {m: make_solver(m) for m in methods}  # for the digests: built once per method

@@ -395,7 +395,7 @@ class _Grid:
 def _axis_centres(lo: float, hi: float, pitch: float) -> np.ndarray:
     """Cell centres along one axis, spacing ``pitch``, centred in ``[lo, hi]``; ``(n,)``, m."""
     length = hi - lo
-    n = max(1, int(math.floor(length / pitch + 1e-9)))
+    n = _axis_count(length, pitch)
     offset = 0.5 * (length - (n - 1) * pitch)
     return lo + offset + pitch * np.arange(n, dtype=float)
 
@@ -764,11 +764,27 @@ def _thin(grid: _Grid, path: list[int]) -> np.ndarray:
     return grid.coords(cells)
 
 
+#: Most waypoints :func:`densify` makes (the paper's airspace needs a few hundred).
+MAX_WAYPOINTS = 100_000
+
+
 def densify(points: np.ndarray, max_spacing: float) -> np.ndarray:
-    """Split segments longer than ``max_spacing`` into equal pieces; ``(m, 3)`` -> ``(W, 3)``."""
+    """Split segments longer than ``max_spacing`` into equal pieces; ``(m, 3)`` -> ``(W, 3)``.
+
+    Raises
+    ------
+    PlanningError
+        The track would need more than :data:`MAX_WAYPOINTS` (an airspace of many km).
+    """
+    lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    counts = np.maximum(1, np.ceil(lengths / max_spacing - 1e-9)).astype(float)
+    if counts.sum() + 1 > MAX_WAYPOINTS:
+        raise PlanningError(
+            f"a {lengths.sum():.6g} m track needs {counts.sum() + 1:.4g} waypoints at "
+            f"max_spacing_m={max_spacing:g}, more than {MAX_WAYPOINTS}: raise max_spacing_m"
+        )
     out = [points[:1]]
-    for a, b in itertools.pairwise(points):
-        pieces = max(1, int(math.ceil(float(np.linalg.norm(b - a)) / max_spacing - 1e-9)))
+    for (a, b), pieces in zip(itertools.pairwise(points), counts.astype(int), strict=True):
         t = np.arange(1, pieces + 1, dtype=float)[:, None] / pieces
         seg = a + t * (b - a)
         seg[-1] = b
@@ -794,12 +810,18 @@ def _check_endpoint(scenario: Scenario, label: str, point: np.ndarray) -> float:
 
 
 def _n_cells(scenario: Scenario, pitch: float) -> int:
-    return math.prod(len(_axis_centres(lo, hi, pitch)) + 2 for lo, hi in scenario.bounds_array)
+    # Counted, not built: a huge airspace would not fit its axis arrays in memory.
+    return math.prod(_axis_count(hi - lo, pitch) + 2 for lo, hi in scenario.bounds_array)
+
+
+def _axis_count(length: float, pitch: float) -> int:
+    """Cells along an axis of ``length`` m at ``pitch`` (at least one)."""
+    return max(1, int(math.floor(length / pitch + 1e-9)))
 
 
 def _resolutions(config: PlannerConfig, scenario: Scenario) -> list[float]:
     """Pitches to try: ``resolution_m``, doubled until the grid fits ``max_cells`` (a large
-    airspace), then halved down to ``min_resolution_m``."""
+    airspace), then halved down to ``min_resolution_m`` while the grid still fits."""
     first = config.resolution_m
     extent = float(np.ptp(scenario.bounds_array, axis=1).max())
     while _n_cells(scenario, first) > config.max_cells and first < extent:
@@ -809,7 +831,8 @@ def _resolutions(config: PlannerConfig, scenario: Scenario) -> list[float]:
                        "planning from %g m", scenario.name, config.max_cells,
                        config.resolution_m, first)
     out = [first]
-    while out[-1] / 2.0 >= config.min_resolution_m - 1e-9:
+    while (out[-1] / 2.0 >= config.min_resolution_m - 1e-9
+           and _n_cells(scenario, out[-1] / 2.0) <= config.max_cells):
         out.append(out[-1] / 2.0)
     return out
 

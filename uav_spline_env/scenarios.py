@@ -339,6 +339,8 @@ def scenario_sources(spec: str | Path, label: str = "scenarios") -> list[tuple[S
     """
     path = Path(spec)
     name = str(spec)
+    if not name.strip():
+        raise ScenarioError(f"{label}: empty (give a folder, a scenario file or a suite)")
     if path.is_dir():
         files = sorted(path.glob("*.json"))
         if not files:
@@ -352,10 +354,12 @@ def scenario_sources(spec: str | Path, label: str = "scenarios") -> list[tuple[S
     else:
         raise ScenarioError(f"{label}: {name!r} is not a folder, a scenario file or a suite "
                             f"({', '.join(sorted(SUITES))})")
-    names = [s.name for s, _ in pairs]
-    dup = sorted({n for n in names if names.count(n) > 1})
-    if dup:
-        raise ScenarioError(f"{label}: scenario name {dup[0]!r} is used more than once")
+    seen: dict[str, str] = {}
+    for s, source in pairs:
+        if s.name in seen:
+            raise ScenarioError(f"{label}: scenario name {s.name!r} is used by both "
+                                f"{seen[s.name]} and {source}")
+        seen[s.name] = source
     return pairs
 
 

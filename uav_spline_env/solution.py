@@ -100,16 +100,24 @@ class Solution:
         ------
         KeyError
             A field is missing; the key names it (``"metrics.inside_bounds"``).
+        ValueError
+            A field of the wrong type (a number written as text, say), named in the message.
         """
         m = dict(data["metrics"])
-        compute_time = float(m.pop("compute_time_s", 0.0))
-        for name in (f.name for f in fields(Metrics)):
-            if name not in m:
-                raise KeyError(f"metrics.{name}")
+        compute_time = _number(m.pop("compute_time_s", 0.0), "metrics.compute_time_s")
+        for f in fields(Metrics):
+            if f.name not in m:
+                raise KeyError(f"metrics.{f.name}")
+            if f.type in ("bool", bool):
+                if not isinstance(m[f.name], bool):
+                    raise ValueError(f"metrics.{f.name}: must be true or false, got "
+                                     f"{m[f.name]!r}")
+            else:
+                m[f.name] = _number(m[f.name], f"metrics.{f.name}")
         metrics = Metrics(**m)
         evaluation = Evaluation(
-            total=float(data["cost"]["total"]),
-            terms={k: float(v) for k, v in data["cost"]["terms"].items()},
+            total=_number(data["cost"]["total"], "cost.total"),
+            terms={k: _number(v, f"cost.terms.{k}") for k, v in data["cost"]["terms"].items()},
             metrics=metrics,
         )
         spline = Spline(
@@ -123,9 +131,17 @@ class Solution:
             compute_time_s=compute_time,
             evaluations=int(data.get("evaluations", 0)),
             seed=data.get("seed"),
-            history=tuple(data.get("history", ())),
+            history=tuple(_number(v, f"history[{i}]")
+                          for i, v in enumerate(data.get("history", ()))),
             inputs=data.get("inputs"),
         )
+
+
+def _number(value: object, name: str) -> float:
+    """``value`` as a float if it is a JSON number (not a string or a boolean)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"{name}: must be a number, got {value!r}")
+    return float(value)
 
 
 def write_json_atomic(path: str | os.PathLike, data: object) -> None:

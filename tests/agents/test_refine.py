@@ -18,7 +18,7 @@ from agents.refine import (
 from uav_spline_env.evaluation import evaluate
 from uav_spline_env.problem import Problem
 from uav_spline_env.scenarios import paper_like, wall_gap
-from uav_spline_env.world import Box
+from uav_spline_env.world import Box, Cylinder, Scenario
 
 
 @pytest.fixture(scope="module")
@@ -119,6 +119,16 @@ def test_escalation_grows_the_control_points(problem):
     assert [p.n_control for p in probs] == [14, 21, 32][: len(probs)]
     assert probs[0] is problem and all(p.cost_config == problem.cost_config for p in probs)
     assert list(escalation(problem, 1.5, 0)) == [problem]
+
+
+def test_history_ends_at_the_returned_curve_when_safer_beats_lower():
+    # A 10 m airspace: every refined pass has a lower J than the chord fit but is not safe,
+    # so the safe chord fit is returned; its J, not the rejected passes', ends the history.
+    sc = Scenario("tiny", ((0, 10), (0, 10), (0, 5)), (1, 1, 2.5), (9, 9, 2.5), 0.5,
+                  (Cylinder((5.0, 5.0), 1.0, (0.0, 5.0)),))
+    sol = ChordRefineSolver().solve(Problem.from_scenario(sc), seed=0)
+    assert sol.evaluation.collision_free
+    assert sol.history[-1] == pytest.approx(sol.evaluation.total, rel=1e-12)
 
 
 def test_chord_refine_solver(problem):

@@ -83,6 +83,16 @@ def test_compare_writes_rows_and_solutions_then_resumes(scenario_dir, tmp_path, 
                  str(out), "--workers", "1"]) == 0
     assert done == ["uniform"]
     read_solution(out / "solutions" / "wall-gap__uniform__seed0.json")
+    # So is one whose digest still matches but whose figures do not parse.
+    done.clear()
+    path = out / "solutions" / "wall-gap__chord__seed0.json"
+    data = json.loads(path.read_text())
+    data["metrics"]["length_m"] = "abc"
+    path.write_text(json.dumps(data))
+    (out / "results.csv").unlink()
+    assert main(["compare", "--scenarios", str(scenario_dir), "--methods", CHEAP, "--out",
+                 str(out), "--workers", "1"]) == 0
+    assert done == ["chord"] and len(_csv(out / "results.csv")) == 2
 
     # Outputs are readable like any file the user writes (not mkstemp's 0600).
     for name in ("results.csv", "results.md", "solutions/wall-gap__chord__seed0.json"):
@@ -111,13 +121,13 @@ def test_compare_redoes_runs_whose_scenario_changed(tmp_path, monkeypatch):
 def test_scenario_names_that_differ_only_in_odd_characters_keep_apart(tmp_path):
     scenarios = tmp_path / "scen"
     long_name = "w" * 300
-    for i, name in enumerate(["a b", "a_b", long_name]):
+    for i, name in enumerate(["a b", "a_b", long_name, ".hidden"]):
         save_scenario(dataclasses.replace(wall_gap(), name=name), scenarios / f"s{i}.json")
     out = tmp_path / "run"
     assert _compare(scenarios, out, "chord") == 0
     files = sorted((out / "solutions").glob("*.json"))
-    assert len(files) == 3 and all(len(f.name) < 120 for f in files)
-    assert {read_solution(f).scenario for f in files} == {"a b", "a_b", long_name}
+    assert len(files) == 4 and all(len(f.name) < 120 for f in files)  # none hidden
+    assert {read_solution(f).scenario for f in files} == {"a b", "a_b", long_name, ".hidden"}
 
 
 def test_compare_in_worker_processes_with_figures(scenario_dir, tmp_path):
@@ -137,6 +147,9 @@ def test_compare_in_worker_processes_with_figures(scenario_dir, tmp_path):
         (["--methods", "chord,nope"], "unknown method 'nope'"),
         (["--methods", " , "], "no method"),
         (["--scenarios", "/no/such/dir"], "not a folder, a scenario file or a suite"),
+        (["--scenarios", ""], "--scenarios: empty"),
+        (["--scenarios", "paper5", "--methods", "chord", "--out", "/proc/no-such-folder"],
+         "--out: cannot create /proc/no-such-folder"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, needle):

@@ -452,3 +452,14 @@ def test_an_airspace_too_large_for_the_grid_is_planned_coarser(caplog):
     assert scenario.signed_distance(path).min() >= scenario.buffer
     with pytest.raises(PlanningError, match="no grid fits"):
         plan_path(scenario, PlannerConfig(max_cells=8, use_cache=False))
+
+
+def test_an_airspace_of_astronomic_size_is_refused_not_allocated():
+    huge = Scenario(name="huge", bounds=((0, 1e12), (0, 1e12), (0, 1e12)), start=(10, 10, 50),
+                    goal=(1e11, 1e11, 50), buffer=5.0,
+                    obstacles=(Cylinder(center=(500.0, 500.0), radius=50.0, z=(0.0, 200.0)),))
+    with pytest.raises(PlanningError, match="waypoints at max_spacing_m=100, more than 100000"):
+        plan_path(huge, NO_CACHE)
+    # No pitch finer than the grid budget allows is tried.
+    pitches = planner._resolutions(PlannerConfig(), huge)
+    assert all(planner._n_cells(huge, p) <= PlannerConfig().max_cells for p in pitches[1:])

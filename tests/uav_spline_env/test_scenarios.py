@@ -294,7 +294,10 @@ def test_scenario_sources_folder_file_suite(tmp_path: Path, monkeypatch) -> None
     assert [src for _, src in pairs] == ["layouts/a.json", "layouts/b.json"]
     assert [s.name for s, _ in S.scenario_sources("layouts/b.json")] == ["paper-like-02"]
     S.save_scenario(S.paper_like(2), Path("layouts") / "c.json")
-    with pytest.raises(ScenarioError, match="^--scenarios: scenario name 'paper-like-02'"):
+    with pytest.raises(ScenarioError, match="^--scenarios: scenario name 'paper-like-02' is "
+                       "used by both layouts/b.json and layouts/c.json"):
         S.scenario_sources("layouts", "--scenarios")
+    with pytest.raises(ScenarioError, match="^scenarios: empty"):
+        S.scenario_sources("")
     with pytest.raises(ScenarioError, match="^scenarios: 'nope' is not a folder"):
         S.scenario_sources("nope")

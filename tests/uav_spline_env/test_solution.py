@@ -1,6 +1,7 @@
 """Solution files: one writer, one reader, scipy's BSpline as the check."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -39,6 +40,11 @@ def test_round_trip_and_scipy_reproduces_the_curve(solution, tmp_path):
         (lambda d: d.pop("metrics"), "metrics: missing"),
         (lambda d: d["metrics"].pop("inside_bounds"), "metrics.inside_bounds: missing"),
         (lambda d: d.update(knots="nope"), "sol.json"),
+        (lambda d: d["metrics"].update(length_m="abc"), "metrics.length_m: must be a number"),
+        (lambda d: d["metrics"].update(collision_free=1), "metrics.collision_free: must be true"),
+        (lambda d: d["cost"].update(total="3.5"), "cost.total: must be a number"),
+        (lambda d: d["cost"]["terms"].update(data=None), "cost.terms.data: must be a number"),
+        (lambda d: d.update(history=[1.0, True]), "history[1]: must be a number"),
     ],
 )
 def test_a_damaged_file_is_refused_naming_it_and_the_field(solution, tmp_path, edit, message):
@@ -46,7 +52,7 @@ def test_a_damaged_file_is_refused_naming_it_and_the_field(solution, tmp_path, e
     edit(data)
     path = tmp_path / "sol.json"
     path.write_text(json.dumps(data))
-    with pytest.raises(SolutionError, match=message.replace(".", r"\.")):
+    with pytest.raises(SolutionError, match=re.escape(message)):
         read_solution(path)
     path.write_text("{trunc")
     with pytest.raises(SolutionError, match="cannot read"):
