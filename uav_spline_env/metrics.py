@@ -26,6 +26,9 @@ __all__ = ["METRIC_SAMPLES", "Metrics", "compute_metrics", "curvature"]
 #: (least clearance, largest curvature) are then refined locally, so a finer grid changes
 #: max curvature by well under 1 % and the clearance by micrometres.
 METRIC_SAMPLES = 4097
+#: Samples inside every knot span, on top of the uniform ones: a span much shorter than their
+#: spacing (a user's knot vector) can hold a curvature spike about 1/20 of its width.
+SAMPLES_PER_SPAN = 32
 
 #: Sampled curvature maxima refined by a local zoom (the clearance refines every gap between
 #: samples that can hold a lower value: :func:`_min_clearance`).
@@ -71,7 +74,7 @@ def compute_metrics(scenario: Scenario, spline: Spline, limits: UavLimits) -> Me
     Metrics
     """
     k = spline.degree
-    u = np.union1d(np.linspace(0.0, 1.0, METRIC_SAMPLES), np.clip(spline.knots, 0.0, 1.0))
+    u = _sample_params(spline.knots)
     ders = evaluate_batch(spline.knots, spline.control_points, u, k, min(2, k))
     X, V = ders[0], ders[1]
     A = ders[2] if k >= 2 else np.zeros_like(X)
@@ -110,6 +113,16 @@ def compute_metrics(scenario: Scenario, spline: Spline, limits: UavLimits) -> Me
         max_accel_mps2=max_accel,
         inside_bounds=inside,
     )
+
+
+def _sample_params(knots: np.ndarray) -> np.ndarray:
+    """The uniform samples, the knots, and :data:`SAMPLES_PER_SPAN` - 1 points inside every
+    knot span (a span shorter than the uniform spacing would otherwise be seen only at its
+    ends), sorted and unique."""
+    t = np.unique(np.clip(knots, 0.0, 1.0))
+    inside = t[:-1, None] + np.diff(t)[:, None] * (np.arange(1, SAMPLES_PER_SPAN)
+                                                    / SAMPLES_PER_SPAN)
+    return np.unique(np.concatenate([np.linspace(0.0, 1.0, METRIC_SAMPLES), t, inside.ravel()]))
 
 
 def curvature(V: np.ndarray, A: np.ndarray) -> np.ndarray:

@@ -125,3 +125,20 @@ def test_a_smooth_curve_has_no_reversal_curvature(paper_problem):
     u = np.union1d(np.linspace(0, 1, METRIC_SAMPLES), spline.knots)
     X, V = (BSpline(spline.knots, spline.control_points, 3)(u, nu) for nu in (0, 1))
     assert _reversal_curvature(X, V, np.linalg.norm(V, axis=1)) == 0.0
+
+
+def test_a_curvature_spike_inside_a_very_short_knot_span_is_found():
+    # A first knot span of 7.5e-5 (a third of the uniform samples' spacing) whose curvature
+    # peaks about 1e-6 from its end: a dense check finds it, so must the metrics.
+    open_air = Scenario("open", ((-1e4, 1e4), (-1e4, 1e4), (-1e4, 1e4)), (0, 0, 0),
+                        (100, 0, 0), 5.0, ())
+    interior = np.r_[7.5e-5, np.linspace(0.05, 0.95, 21)]
+    u = np.union1d(np.linspace(0, 1, 200_001), np.linspace(0, 2e-4, 20_001))
+    for seed in (1, 2, 9, 14, 17):
+        c = np.cumsum(np.random.default_rng(seed).normal(0, 50, (26, 3)), axis=0)
+        spline = Spline(clamp(interior), c, 3)
+        bs = BSpline(spline.knots, c, 3)
+        V, A = bs(u, 1), bs(u, 2)
+        dense = np.max(np.linalg.norm(np.cross(V, A), axis=1) / np.linalg.norm(V, axis=1) ** 3)
+        got = compute_metrics(open_air, spline, UavLimits()).max_curvature_per_m
+        assert got == pytest.approx(dense, rel=1e-2), seed
