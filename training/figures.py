@@ -16,7 +16,7 @@ from uav_spline_env.bspline import Spline
 from uav_spline_env.cost import menger_curvature
 from uav_spline_env.io import write_bytes_atomic
 from uav_spline_env.metrics import curvature
-from uav_spline_env.plotting import plot_scenario
+from uav_spline_env.plotting import plot_scenario, series_style
 from uav_spline_env.solution import Solution
 from uav_spline_env.world import Scenario
 
@@ -92,10 +92,12 @@ def curvature_figure(
     FigureCanvasAgg(fig)
     ax = fig.subplots()
     floor = 1e-5
-    for method, sol in solutions.items():
+    for i, (method, sol) in enumerate(solutions.items()):
         s, kappa = curvature_profile(sol.spline)
-        style = {"marker": ".", "ls": "none", "ms": 4} if sol.spline.degree == 1 else {"lw": 1.2}
-        ax.plot(s, np.maximum(kappa, floor), label=method, **style)
+        style = series_style(i)
+        if sol.spline.degree == 1:
+            style.update(marker=".", ls="none", ms=4)
+        ax.plot(s, np.maximum(kappa, floor), label=method, lw=1.2, **style)
     ax.axhline(kappa_max_per_m, color="k", ls="--", lw=1.0, label="κ_max")
     ax.set_yscale("log")
     ax.set_xlabel("arc length (m)")
@@ -129,14 +131,13 @@ def convergence_figure(
     FigureCanvasAgg(fig)
     axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
     for ax, name in zip(axes, names, strict=False):
-        for method, sols in histories[name].items():
+        for j, (method, sols) in enumerate(histories[name].items()):
             for i, sol in enumerate(sols):
                 h = np.asarray(sol.history, dtype=float)
                 if len(h) < 2:
                     continue
                 x = np.linspace(sol.evaluations / len(h), sol.evaluations, len(h))
-                ax.plot(x, h, lw=1.1, label=method if i == 0 else None,
-                        color=f"C{list(histories[name]).index(method)}")
+                ax.plot(x, h, lw=1.1, label=method if i == 0 else None, **series_style(j))
         ax.set_yscale("log")
         ax.set_title(name, fontsize=9)
         ax.set_xlabel("J evaluations", fontsize=8)

@@ -302,13 +302,17 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         )
     done = model.num_timesteps
     remaining = cfg.timesteps - done
-    _write_config(out, cfg, hp, resumed_at=done if previous else None)
     if remaining <= 0:
-        logger.info("already at %d >= %d steps; nothing to do", done, cfg.timesteps)
+        logger.warning("%s is already at %d >= --timesteps %d steps; nothing to do", out, done,
+                       cfg.timesteps)
         venv.close()
         eval_env.close()
-        _save_final(model, venv, out)
+        if _final_steps(out) != done:
+            # A checkpoint at or past the target, newer than the final model: it becomes it.
+            _save_final(model, venv, out)
+            _write_config(out, cfg, hp, resumed_at=done, num_timesteps=done)
         return out / "model.zip"
+    _write_config(out, cfg, hp, resumed_at=done if previous else None)
 
     off_policy = hasattr(model, "replay_buffer")
     every = max(cfg.checkpoint_freq // cfg.n_envs, 1)
@@ -390,6 +394,15 @@ def _save_checkpoint(model, venv, folder: Path) -> None:
     if hasattr(model, "replay_buffer"):
         model.save_replay_buffer(str(replay_buffer_path(folder / "model.zip", steps)))
         prune_replay_buffers(folder, steps)
+
+
+def _final_steps(out: Path) -> int | None:
+    """Step count of the run's final ``model.zip`` per its ``config.json`` (None: no model)."""
+    try:
+        steps = json.loads((out / "config.json").read_text()).get("num_timesteps")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return steps if (out / "model.zip").exists() and isinstance(steps, int) else None
 
 
 def _save_final(model, venv, out: Path) -> None:

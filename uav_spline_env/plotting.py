@@ -13,7 +13,13 @@ import numpy as np
 
 from uav_spline_env.world import Box, Cylinder, Scenario
 
-__all__ = ["figure_to_rgb", "plot_scenario"]
+__all__ = ["figure_to_rgb", "plot_scenario", "series_style"]
+
+
+def series_style(i: int) -> dict[str, str]:
+    """Colour and line style of the ``i``-th curve of a figure: matplotlib's ten colours, then
+    the same colours dashed, dotted and dash-dotted, so up to 40 curves stay distinct."""
+    return {"color": f"C{i % 10}", "ls": ("-", "--", ":", "-.")[(i // 10) % 4]}
 
 
 def _along(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -93,10 +99,10 @@ def plot_scenario(
         raw = np.asarray(raw)
         top.plot(raw[:, 0], raw[:, 1], "k--", lw=0.8, marker=".", ms=3, label="raw")
         side.plot((raw[:, :2] - s0[:2]) @ e, raw[:, 2], "k--", lw=0.8, marker=".", ms=3)
-    for label, pts in (paths or {}).items():
+    for i, (label, pts) in enumerate((paths or {}).items()):
         pts = np.asarray(pts)
-        (line,) = top.plot(pts[:, 0], pts[:, 1], lw=1.4, label=label)
-        side.plot((pts[:, :2] - s0[:2]) @ e, pts[:, 2], lw=1.4, color=line.get_color())
+        top.plot(pts[:, 0], pts[:, 1], lw=1.4, label=label, **series_style(i))
+        side.plot((pts[:, :2] - s0[:2]) @ e, pts[:, 2], lw=1.4, **series_style(i))
     top.plot(*scenario.start[:2], "go", ms=6)
     top.plot(*scenario.goal[:2], "r*", ms=9)
     top.set_xlim(b[0])

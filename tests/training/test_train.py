@@ -92,10 +92,12 @@ def test_short_run_resumes_from_its_final_model(tmp_path: Path):
     assert main([*common, "--timesteps", "128"]) == 0
     assert main([*common, "--timesteps", "256", "--resume"]) == 0
     assert PPO.load(out / "model.zip").num_timesteps == 256
-    # Already there: nothing learned, and the worker processes it started are gone.
-    assert main([*common, "--n-envs", "2", "--vec-env", "subproc", "--timesteps", "256",
+    # Already there: nothing learned or rewritten, and the worker processes it started are
+    # gone.
+    before = {p: p.read_bytes() for p in (out / "model.zip", out / "config.json")}
+    assert main([*common, "--n-envs", "2", "--vec-env", "subproc", "--timesteps", "128",
                  "--resume"]) == 0
-    assert PPO.load(out / "model.zip").num_timesteps == 256
+    assert {p: p.read_bytes() for p in before} == before
     assert multiprocessing.active_children() == []
 
 
