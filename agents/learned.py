@@ -64,6 +64,7 @@ from uav_spline_env.solution import Solution
 
 __all__ = [
     "DEFAULT_POLICY_DIR",
+    "DEFAULT_SAMPLES",
     "DEFAULT_REFINE_POLICY_DIR",
     "KnotPolicy",
     "PPOGASolver",

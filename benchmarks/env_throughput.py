@@ -249,7 +249,7 @@ def main() -> None:
     headline = dict(rows)["UavSpline-v0 knots (info_metrics=final)"]
     print(
         f"UavSpline-v0 (default kwargs) / straightforward: {headline / ref_rate:.2f}x "
-        f"(target >= 8x, acceptance >= 4x; target >= 5000 steps/s)"
+        f"(the env issue asked >= 4x, aiming for >= 8x and >= 5000 steps/s; load lowers it)"
     )
 
 

@@ -10,7 +10,7 @@ those samples. Prints per method the collision-free count, the check's disagreem
 ``ppo`` the median J and time ratios to ``ga``.
 
 Run: ``python benchmarks/hard_layouts.py [--out runs/hard_layouts] [--methods ...]``
-(a few minutes on 2 cores).
+(1-2 minutes on 2 cores).
 """
 
 from __future__ import annotations

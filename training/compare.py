@@ -149,8 +149,8 @@ def resolve_methods(spec: str | None) -> list[str]:
         raise InputError("--methods: no method given")
     for name in methods:
         if name not in registered:
-            raise InputError(f"--methods: unknown method {name!r} (choose from "
-                             f"{', '.join(registered)})")
+            raise InputError(f"--methods: unknown method {name!r}; choose from "
+                             f"{', '.join(registered)}")
         try:
             make_solver(name)
         except SolverUnavailable as exc:

@@ -25,13 +25,16 @@ __all__ = ["add_arguments", "evaluate_policy", "run"]
 
 
 def _scenarios(spec: str, n: int):
-    from uav_spline_env.scenarios import bank, scenario_sources
+    from uav_spline_env.scenarios import SPLITS, SUITES, bank, scenario_sources
 
-    if spec in ("train", "test"):
+    if spec in SPLITS:
         try:
             return bank(spec, n)
         except ValueError as exc:
             raise InputError(f"--n: {exc}") from None
+    if spec not in SUITES and not Path(spec).exists():
+        raise InputError(f"--scenarios: {spec!r} is not a split ({', '.join(SPLITS)}), a suite "
+                         f"({', '.join(sorted(SUITES))}), a folder or a scenario file")
     return [s for s, _ in scenario_sources(spec, "--scenarios")]
 
 
@@ -40,7 +43,7 @@ def evaluate_policy(
 ) -> list[dict[str, object]]:
     """One row per scenario: the policy's solution metrics and the chord baseline's J."""
     from agents.baselines import ChordSolver
-    from agents.learned import PPORefineEnvSolver, PPOSolver, load_policy
+    from agents.learned import DEFAULT_SAMPLES, PPORefineEnvSolver, PPOSolver, load_policy
     from agents.registry import SolverUnavailable
     from training.report import row_from_solution
     from uav_spline_env.config import CostConfig, SplineConfig
@@ -55,7 +58,10 @@ def evaluate_policy(
                 raise InputError("--samples: a UavSpline-v0 policy is rolled out deterministically")
             solver = PPORefineEnvSolver(name=f"{policy.algo}-refine-env", model_dir=str(model_dir))
         else:
-            solver = PPOSolver(name=policy.algo, model_dir=str(model_dir), samples=samples)
+            # Named as compare names them: the mean action is `ppo-greedy`, 48 draws `ppo`.
+            name = {1: f"{policy.algo}-greedy", DEFAULT_SAMPLES: policy.algo}.get(
+                samples, f"{policy.algo}-{samples}-samples")
+            solver = PPOSolver(name=name, model_dir=str(model_dir), samples=samples)
     except SolverUnavailable as exc:
         raise InputError(f"--model: {exc}") from None
     chord = ChordSolver()
@@ -109,6 +115,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if not args.model.exists():
+        raise InputError(f"--model: {args.model} does not exist")
     if not (args.model / "model.zip").exists() and not args.model.is_file():
         raise InputError(f"--model: no model.zip in {args.model}")
     if args.n <= 0 or args.samples <= 0:

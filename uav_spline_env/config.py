@@ -177,5 +177,5 @@ PRESETS: dict[str, CostConfig] = {
 def preset(name: str, **overrides: object) -> CostConfig:
     """A named :data:`PRESETS` entry, optionally with fields replaced."""
     if name not in PRESETS:
-        raise ValueError(f"unknown cost preset {name!r}; choose from {sorted(PRESETS)}")
+        raise ValueError(f"unknown cost preset {name!r}; choose from {', '.join(sorted(PRESETS))}")
     return replace(PRESETS[name], **overrides)

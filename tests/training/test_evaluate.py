@@ -62,3 +62,19 @@ def test_policy_folder_problems_are_refused_naming_the_file(tmp_path, capsys):
         assert main(["evaluate", "--model", str(model), "--n", "1"]) == 0
         rows[model] = capsys.readouterr().out.splitlines()[1].split()[1:3]  # J, J chord
     assert rows[folder] != rows[DEFAULT_POLICY_DIR]
+
+
+def test_evaluate_names_its_rows_as_compare_does_and_refuses_typos(tmp_path, capsys):
+    csv_path = tmp_path / "rows.csv"
+    assert main(["evaluate", "--model", str(DEFAULT_POLICY_DIR), "--n", "1", "--csv",
+                 str(csv_path)]) == 0
+    assert "ppo-greedy" in csv_path.read_text()  # the mean action, as compare calls it
+    capsys.readouterr()
+    for args, needle in (
+        (["--scenarios", "tset"], "is not a split (train, test), a suite"),
+        (["--model", str(tmp_path / "nothere")], "does not exist"),
+    ):
+        full = ["evaluate", "--model", str(DEFAULT_POLICY_DIR), *args]
+        assert main(full) == 2
+        err = capsys.readouterr().err.strip()
+        assert needle in err and len(err.splitlines()) == 1, err
