@@ -23,8 +23,13 @@ def test_spline_config_needs_degree_plus_one_control_points():
 def test_presets_and_overrides():
     assert preset("default") == PRESETS["default"]
     assert preset("default", n_samples=64).n_samples == 64
+    assert preset("surveillance").weights.data > CostWeights().data
+    assert preset("search_and_rescue").weights.length > CostWeights().length
+    assert set(PRESETS) >= {"default", "surveillance", "search_and_rescue"}
     with pytest.raises(ValueError, match="unknown cost preset 'fast'"):
         preset("fast")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        CostConfig().n_samples = 3  # type: ignore[misc]
 
 
 @pytest.mark.parametrize(

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from uav_spline_env.bspline import Spline
-from uav_spline_env.config import PRESETS, CostConfig, CostWeights, preset
 from uav_spline_env.cost import TERMS, cost, cost_and_gradient, gradient_bases, menger_curvature
 from uav_spline_env.problem import Problem
 
@@ -92,13 +91,3 @@ def test_polyline_cost_counts_its_corners(paper_problem):
     res = cost(pb, poly.knots, poly.control_points, 1)
     assert res.terms["data"][0] == pytest.approx(0.0, abs=1e-12)
     assert res.terms["curvature"][0] > 0
-
-
-def test_presets_and_frozen_configs():
-    assert preset("surveillance").weights.data > CostWeights().data
-    assert preset("search_and_rescue").weights.length > CostWeights().length
-    assert set(PRESETS) >= {"default", "surveillance", "search_and_rescue"}
-    with pytest.raises(ValueError, match="unknown cost preset"):
-        preset("nope")
-    with pytest.raises(dataclasses.FrozenInstanceError):
-        CostConfig().n_samples = 3  # type: ignore[misc]
