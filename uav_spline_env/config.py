@@ -12,12 +12,14 @@ from numbers import Integral
 __all__ = ["PRESETS", "CostConfig", "CostWeights", "SplineConfig", "UavLimits", "preset"]
 
 
-def _positive(config: object, *names: str) -> None:
-    """Raise ``ValueError`` naming the first of ``names`` that is not a finite value > 0."""
+def _positive(config: object, *names: str, unbounded: bool = False) -> None:
+    """Raise ``ValueError`` naming the first of ``names`` that is not a value > 0: finite, or
+    also ``inf`` with ``unbounded`` (a limit that never binds)."""
     for name in names:
         value = getattr(config, name)
-        if not 0.0 < value < float("inf"):
-            raise ValueError(f"{type(config).__name__}.{name} must be > 0, got {value!r}")
+        if not (0.0 < value < float("inf") or (unbounded and value == float("inf"))):
+            kind = "> 0" if unbounded else "finite and > 0"
+            raise ValueError(f"{type(config).__name__}.{name} must be {kind}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -48,8 +50,8 @@ class UavLimits:
     v_min_mps: float = 2.0
 
     def __post_init__(self) -> None:
-        _positive(self, "v_cruise_mps", "v_max_mps", "a_max_mps2", "kappa_max_per_m",
-                  "v_min_mps")
+        _positive(self, "v_cruise_mps", "v_min_mps")
+        _positive(self, "v_max_mps", "a_max_mps2", "kappa_max_per_m", unbounded=True)
 
 
 @dataclass(frozen=True)

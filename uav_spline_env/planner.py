@@ -774,14 +774,16 @@ def densify(points: np.ndarray, max_spacing: float) -> np.ndarray:
     Raises
     ------
     PlanningError
-        The track would need more than :data:`MAX_WAYPOINTS` (an airspace of many km).
+        Splitting would take the track past :data:`MAX_WAYPOINTS` (an airspace of many
+        km); a track that already has more points is left as it is.
     """
     lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
     counts = np.maximum(1, np.ceil(lengths / max_spacing - 1e-9)).astype(float)
-    if counts.sum() + 1 > MAX_WAYPOINTS:
+    total = counts.sum() + 1
+    if total > max(MAX_WAYPOINTS, len(points)):
         raise PlanningError(
-            f"a {lengths.sum():.6g} m track needs {counts.sum() + 1:.4g} waypoints at "
-            f"max_spacing_m={max_spacing:g}, more than {MAX_WAYPOINTS}: raise max_spacing_m"
+            f"a {lengths.sum():.6g} m track needs {total:.4g} waypoints at "
+            f"max_spacing_m={max_spacing:g}, more than {MAX_WAYPOINTS}"
         )
     out = [points[:1]]
     for (a, b), pieces in zip(itertools.pairwise(points), counts.astype(int), strict=True):

@@ -120,20 +120,24 @@ class Solution:
             terms={k: _number(v, f"cost.terms.{k}") for k, v in data["cost"]["terms"].items()},
             metrics=metrics,
         )
-        spline = Spline(
-            np.array(data["knots"]), np.array(data["control_points"]), int(data["degree"])
-        )
+        spline = Spline(_numbers(data["knots"], "knots"),
+                        _numbers(data["control_points"], "control_points"),
+                        _integer(data["degree"], "degree"))
+        seed = data.get("seed")
+        inputs = data.get("inputs")
+        if inputs is not None and not isinstance(inputs, str):
+            raise ValueError(f"inputs: must be a string, got {inputs!r}")
         return cls(
             scenario=data["scenario"],
             method=data["method"],
             spline=spline,
             evaluation=evaluation,
             compute_time_s=compute_time,
-            evaluations=int(data.get("evaluations", 0)),
-            seed=data.get("seed"),
+            evaluations=_integer(data.get("evaluations", 0), "evaluations"),
+            seed=None if seed is None else _integer(seed, "seed"),
             history=tuple(_number(v, f"history[{i}]")
                           for i, v in enumerate(data.get("history", ()))),
-            inputs=data.get("inputs"),
+            inputs=inputs,
         )
 
 
@@ -142,6 +146,21 @@ def _number(value: object, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ValueError(f"{name}: must be a number, got {value!r}")
     return float(value)
+
+
+def _integer(value: object, name: str) -> int:
+    """``value`` if it is a JSON integer."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ValueError(f"{name}: must be an integer, got {value!r}")
+    return value
+
+
+def _numbers(value: object, name: str) -> np.ndarray:
+    """A (nested) list of JSON numbers as a float array."""
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"{name}: must be a list of numbers, got {str(value)[:60]}")
+    return arr.astype(float)
 
 
 def write_json_atomic(path: str | os.PathLike, data: object) -> None:

@@ -37,9 +37,10 @@ def test_presets_and_overrides():
     [
         (lambda: CostConfig(n_samples=1), "CostConfig.n_samples must be an integer >= 2"),
         (lambda: CostConfig(samples_per_span=-1), "CostConfig.samples_per_span"),
-        (lambda: CostConfig(clearance_margin_m=0.0), "CostConfig.clearance_margin_m must be > 0"),
+        (lambda: CostConfig(clearance_margin_m=0.0),
+         "CostConfig.clearance_margin_m must be finite and > 0"),
         (lambda: CostConfig(airspace_scale_m=float("inf")), "CostConfig.airspace_scale_m"),
-        (lambda: UavLimits(v_min_mps=float("nan")), "UavLimits.v_min_mps must be > 0"),
+        (lambda: UavLimits(v_min_mps=float("nan")), "UavLimits.v_min_mps must be finite and > 0"),
         (lambda: UavLimits(kappa_max_per_m=-0.05), "UavLimits.kappa_max_per_m"),
         (lambda: CostWeights(obstacle=-1.0), "CostWeights.obstacle must be >= 0"),
     ],
@@ -48,3 +49,4 @@ def test_cost_settings_that_would_divide_by_zero_are_refused(make, message):
     with pytest.raises(ValueError, match=message):
         make()
     assert CostWeights(knots=0.0).knots == 0.0  # a term can be switched off
+    assert UavLimits(kappa_max_per_m=float("inf")).kappa_max_per_m == float("inf")  # no limit

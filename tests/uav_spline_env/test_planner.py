@@ -463,3 +463,7 @@ def test_an_airspace_of_astronomic_size_is_refused_not_allocated():
     # No pitch finer than the grid budget allows is tried.
     pitches = planner._resolutions(PlannerConfig(), huge)
     assert all(planner._n_cells(huge, p) <= PlannerConfig().max_cells for p in pitches[1:])
+    # A track that already has more points than that (a dense file track) is kept as it is.
+    t = np.linspace(0.0, 1.0, 120_001)[:, None]
+    dense = t * np.array([2000.0, 1800.0, 180.0])
+    assert len(planner.densify(dense, PlannerConfig().max_spacing_m)) == 120_001

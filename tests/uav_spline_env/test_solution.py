@@ -45,6 +45,10 @@ def test_round_trip_and_scipy_reproduces_the_curve(solution, tmp_path):
         (lambda d: d["cost"].update(total="3.5"), "cost.total: must be a number"),
         (lambda d: d["cost"]["terms"].update(data=None), "cost.terms.data: must be a number"),
         (lambda d: d.update(history=[1.0, True]), "history[1]: must be a number"),
+        (lambda d: d.update(knots=["0"] * len(d["knots"])), "knots: must be a list of numbers"),
+        (lambda d: d.update(evaluations="3"), "evaluations: must be an integer"),
+        (lambda d: d.update(seed="0"), "seed: must be an integer"),
+        (lambda d: d.update(inputs=5), "inputs: must be a string"),
     ],
 )
 def test_a_damaged_file_is_refused_naming_it_and_the_field(solution, tmp_path, edit, message):

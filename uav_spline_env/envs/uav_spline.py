@@ -158,7 +158,7 @@ def check_action(action: Any, shape: tuple[int, ...], name: str = "action") -> n
     a = np.asarray(action, dtype=np.float64)
     if a.shape != shape:
         if a.size != math.prod(shape):
-            raise ValueError(f"action must have shape {shape}, got {a.shape}")
+            raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
         a = a.reshape(shape)
     # A finite sum means every entry is finite (the cheap test); otherwise look closer, since
     # huge finite entries can also overflow the sum.
