@@ -131,14 +131,19 @@ class RefineResult:
     history: tuple[float, ...]
 
 
+def _rank(safe: bool, cost: float) -> tuple[bool, float]:
+    """Order of results, highest best: safe (collision-free, inside the airspace), then lower J."""
+    return safe, -cost
+
+
 def better(a: RefineResult, b: RefineResult) -> bool:
     """Safe (collision-free, inside the airspace) beats unsafe; then lower J."""
-    return (a.safe, -a.cost) > (b.safe, -b.cost)
+    return _rank(a.safe, a.cost) > _rank(b.safe, b.cost)
 
 
 def best_of(results: Sequence[RefineResult]) -> RefineResult:
     """The best of ``results`` by :func:`better` (the first of equals)."""
-    return max(results, key=lambda r: (r.safe, -r.cost))
+    return max(results, key=lambda r: _rank(r.safe, r.cost))
 
 
 def violating_samples(problem: Problem, knots: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -292,7 +297,7 @@ def refine(problem: Problem, spline: Spline, config: RefineConfig | None = None)
     history = []
     kept = candidates[0]
     for cand in candidates:
-        if (not cand[1], cand[0]) < (not kept[1], kept[0]):
+        if _rank(cand[1], cand[0]) > _rank(kept[1], kept[0]):
             kept = cand
         history.append(kept[0])
     J, ok, c, w_obs = kept

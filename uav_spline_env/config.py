@@ -6,7 +6,7 @@ The defaults describe a small multirotor flying the paper's 2000 x 2000 x 500 m 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from numbers import Integral
 
 __all__ = ["PRESETS", "CostConfig", "CostWeights", "SplineConfig", "UavLimits", "preset"]
@@ -79,9 +79,10 @@ class CostWeights:
     obstacle: float = 10.0
 
     def __post_init__(self) -> None:
-        for name in ("data", "curvature", "dynamics", "length", "knots", "obstacle"):
-            if not getattr(self, name) >= 0.0:  # NaN fails too
-                raise ValueError(f"CostWeights.{name} must be >= 0, got {getattr(self, name)!r}")
+        for f in fields(self):
+            if not getattr(self, f.name) >= 0.0:  # NaN fails too
+                raise ValueError(f"CostWeights.{f.name} must be >= 0, got "
+                                 f"{getattr(self, f.name)!r}")
 
 
 @dataclass(frozen=True)

@@ -778,7 +778,8 @@ def densify(points: np.ndarray, max_spacing: float) -> np.ndarray:
         km); a track that already has more points is left as it is.
     """
     lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    counts = np.maximum(1, np.ceil(lengths / max_spacing - 1e-9)).astype(float)
+    # Floats until checked: an astronomic track's count overflows an int.
+    counts = np.maximum(1.0, np.ceil(lengths / max_spacing - 1e-9))
     total = counts.sum() + 1
     if total > max(MAX_WAYPOINTS, len(points)):
         raise PlanningError(

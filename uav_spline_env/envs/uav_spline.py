@@ -262,8 +262,6 @@ class SplineEnvBase(gym.Env[np.ndarray, np.ndarray], ABC):
             raise ResetNeeded("call reset() before using the environment")
         return self.entry.problem
 
-    # --- observation pieces ----------------------------------------------------------------
-
     # --- info ------------------------------------------------------------------------------
 
     def _info(self, terms: dict[str, float], j: float, final: bool) -> dict[str, Any]:

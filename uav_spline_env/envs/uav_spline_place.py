@@ -160,7 +160,7 @@ def observation(entry: PreparedScenario, layout: dict[str, slice]) -> np.ndarray
     obs[layout["spline"]] = entry.chord_features.ravel()
     obs[layout["gaps"]] = entry.chord_gap_features.ravel()
     glob = global_features(entry.j0, entry.j0, entry.terms0)
-    obs[layout["global"]] = np.delete(glob, 1)  # log J/J0 is always 0 here: left out
+    obs[layout["global"]] = [glob[0], *glob[2:]]  # log J/J0 is always 0 here: left out
     return np.clip(obs, -1.0, 1.0, out=obs)
 
 

@@ -152,7 +152,8 @@ class UavSplineVectorEnv(VectorEnv):
 
     # --- episodes --------------------------------------------------------------------------
 
-    def _start(self, entry: PreparedScenario) -> np.ndarray:
+    def _start(self, entry: PreparedScenario) -> tuple[np.ndarray, dict[str, Any]]:
+        """Every env at the chord fit of ``entry``: the first observation and info."""
         self.entry = entry
         N = self.num_envs
         self._knots[:] = entry.chord_knots
@@ -164,8 +165,9 @@ class UavSplineVectorEnv(VectorEnv):
         self._t = 0
         feats = np.broadcast_to(entry.chord_features, (N,) + entry.chord_features.shape)
         terms = {t: np.full(N, entry.terms0[t]) for t in TERMS}
-        return self.template.observation_of(entry, self._knots, feats, self._last_j, terms, 0,
-                                            self._offsets)
+        obs = self.template.observation_of(entry, self._knots, feats, self._last_j, terms, 0,
+                                           self._offsets)
+        return obs, self._infos(self._last_j, terms, False)
 
     def reset(
         self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None
@@ -176,8 +178,7 @@ class UavSplineVectorEnv(VectorEnv):
             self._np_random, self._np_random_seed = seeding.np_random(int(seed))
         tp = self.template
         tp._np_random = self.np_random  # the template draws with the vector env's generator
-        obs = self._start(tp._select(options))
-        return obs, self._reset_infos()
+        return self._start(tp._select(options))
 
     def step(
         self, actions: np.ndarray
@@ -210,18 +211,12 @@ class UavSplineVectorEnv(VectorEnv):
             # one's under final_obs / final_info.
             final_obs, final_info = obs, infos
             tp._np_random = self.np_random
-            obs = self._start(tp.source.sample(self.np_random))
-            infos = self._reset_infos()
+            obs, infos = self._start(tp.source.sample(self.np_random))
             infos["final_obs"], infos["_final_obs"] = final_obs, self._masks.copy()
             infos["final_info"], infos["_final_info"] = final_info, self._masks.copy()
         return obs, np.asarray(reward, dtype=np.float64), terminated, truncated, infos
 
     # --- helpers ---------------------------------------------------------------------------
-
-    def _reset_infos(self) -> dict[str, Any]:
-        e = self.entry
-        return self._infos(self._last_j, {t: np.full(self.num_envs, e.terms0[t]) for t in TERMS},
-                           False)
 
     def _infos(self, j: np.ndarray, terms: dict, final: bool) -> dict[str, Any]:
         m = self._masks
