@@ -24,6 +24,7 @@ from scipy.interpolate import BSpline
 __all__ = [
     "Spline",
     "basis_matrices",
+    "batch_shapes",
     "chord_knots",
     "clamp",
     "evaluate_batch",
@@ -62,12 +63,20 @@ class Spline:
     def __post_init__(self) -> None:
         object.__setattr__(self, "knots", np.asarray(self.knots, dtype=float))
         object.__setattr__(self, "control_points", np.asarray(self.control_points, dtype=float))
-        n = len(self.control_points)
-        if len(self.knots) != n + self.degree + 1:
+        t, c, k = self.knots, self.control_points, self.degree
+        if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 1:
+            raise ValueError(f"degree: must be an integer >= 1, got {k!r}")
+        if c.ndim != 2 or c.shape[1] != 3 or len(c) < k + 1:
             raise ValueError(
-                f"{len(self.knots)} knots for {n} control points of degree {self.degree}; "
-                f"expected {n + self.degree + 1}"
+                f"control_points: must be (n, 3) with n >= degree + 1 = {k + 1}, got {c.shape}"
             )
+        n = len(c)
+        if t.ndim != 1 or len(t) != n + k + 1:
+            raise ValueError(
+                f"knots: {t.shape} for {n} control points of degree {k}; expected "
+                f"({n + k + 1},)"
+            )
+        _check_knots(t, k)
 
     @property
     def n_control(self) -> int:
@@ -90,6 +99,34 @@ class Spline:
     def to_scipy(self) -> BSpline:
         """The same curve as a :class:`scipy.interpolate.BSpline`."""
         return BSpline(self.knots, self.control_points, self.degree)
+
+
+def _check_knots(t: np.ndarray, k: int) -> None:
+    """Refuse a knot vector that is not clamped on [0, 1] or is not non-decreasing."""
+    bad = np.flatnonzero(~np.isfinite(t))
+    if len(bad):
+        raise ValueError(f"knots[{bad[0]}]: must be finite, got {t[bad[0]]}")
+    n = len(t) - k - 1
+    if np.any(t[: k + 1] != 0.0) or np.any(t[n:] != 1.0):
+        raise ValueError(
+            f"knots: must start with {k + 1} zeros and end with {k + 1} ones (clamped on "
+            f"[0, 1]), got {t[: k + 1].tolist()} ... {t[n:].tolist()}"
+        )
+    down = np.flatnonzero(np.diff(t) < 0.0)
+    if len(down):
+        i = down[0] + 1
+        raise ValueError(f"knots[{i}]: {t[i]} is below knots[{i - 1}] = {t[i - 1]} "
+                         "(knots must be non-decreasing)")
+    # An interior knot at an end, or repeated more than k times, splits or breaks the curve.
+    inner = t[k + 1 : n]
+    if len(inner) and (inner[0] <= 0.0 or inner[-1] >= 1.0):
+        raise ValueError(f"knots: interior knots must lie strictly inside (0, 1), got "
+                         f"{inner[0]} ... {inner[-1]}")
+    if len(inner) > k:
+        run = np.flatnonzero(inner[k:] == inner[:-k])
+        if len(run):
+            raise ValueError(f"knots[{k + 1 + run[0]}]: {inner[run[0]]} repeated more than "
+                             f"degree = {k} times")
 
 
 def clamp(interior: np.ndarray, degree: int = 3) -> np.ndarray:
@@ -200,6 +237,19 @@ def basis_matrices(
     return [b[0] for b in mats] if single else mats
 
 
+def batch_shapes(knots: np.ndarray, control_points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``knots`` and ``control_points`` with a shared one repeated to the other's batch.
+
+    ``(m,)`` with ``(n, 3)`` stays single; ``(m,)`` with ``(P, n, 3)`` gives ``(P, m)`` and
+    ``(P, m)`` with ``(n, 3)`` gives ``(P, n, 3)`` (read-only broadcast views).
+    """
+    if knots.ndim == 1 and control_points.ndim == 3:
+        knots = np.broadcast_to(knots, (len(control_points), len(knots)))
+    elif knots.ndim == 2 and control_points.ndim == 2:
+        control_points = np.broadcast_to(control_points, (len(knots), *control_points.shape))
+    return knots, control_points
+
+
 def evaluate_batch(
     knots: np.ndarray,
     control_points: np.ndarray,
@@ -213,6 +263,8 @@ def evaluate_batch(
     ----------
     knots : ndarray, shape (m,) or (P, m)
     control_points : ndarray, shape (n, 3) or (P, n, 3)
+        One knot vector with a batch of control points (or the reverse) is shared by the
+        batch.
     u : ndarray, shape (S,)
         Parameters in [0, 1], shared by the batch.
     degree : int
@@ -237,8 +289,12 @@ def evaluate_batch(
     u = np.ascontiguousarray(u, dtype=float)
     if not 0 <= max_derivative <= degree:
         raise ValueError(f"max_derivative must be in [0, {degree}], got {max_derivative}")
-    if c.shape[-1] != 3:
-        raise ValueError(f"control_points must be (n, 3) or (P, n, 3), got {c.shape}")
+    if c.shape[-1] != 3 or c.ndim not in (2, 3) or knots.ndim not in (1, 2):
+        raise ValueError(
+            f"knots (m,) or (P, m) and control_points (n, 3) or (P, n, 3), got {knots.shape} "
+            f"and {c.shape}"
+        )
+    knots, c = batch_shapes(knots, c)
     single = knots.ndim == 1
     t = np.ascontiguousarray(knots[None] if single else knots)
     c = np.ascontiguousarray(c[None] if single else c)

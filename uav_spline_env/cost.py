@@ -23,13 +23,15 @@ the raw polyline:
   penalises clusters and holes alike).
 * ``obstacle``  ``int (x^2 + x^4) ds / m + int (y^2 + y^4) ds / m`` with
   ``x = relu(b + m - d) / m`` (``d`` the exact clearance, ``b`` the buffer, ``m`` the margin)
-  and ``y = relu(-d_bounds) / a`` (distance outside the airspace, ``a = airspace_scale_m``,
-  1 m): zero beyond ``b + m``, quadratic in the margin band and quartic (steep) once inside
-  the buffer; steep at once outside the airspace.
+  and ``y = relu(-d_bounds) / a`` (``d_bounds`` the gap to the nearest airspace wall,
+  negative outside: minus the largest per-axis excess; ``a = airspace_scale_m``, 1 m): zero
+  beyond ``b + m``, quadratic in the margin band and quartic (steep) once inside the buffer;
+  steep at once outside the airspace.
 
 A degree-1 spline (the raw polyline) has no second derivative: its curvature is the discrete
 Menger curvature at the vertices, each vertex standing for half of its two segments, flown at
-cruise speed with ``a = v_cruise^2 kappa``.
+cruise speed with ``a = v_cruise^2 kappa``; its obstacle term is integrated along its segments
+at the same ``S`` uniform parameters as any curve.
 """
 
 from __future__ import annotations
@@ -41,10 +43,17 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
-from uav_spline_env.bspline import Spline, basis_matrices, evaluate_batch
+from uav_spline_env.bspline import Spline, basis_matrices, batch_shapes, evaluate_batch
+from uav_spline_env.world import nearest_wall
 
 if TYPE_CHECKING:
     from uav_spline_env.problem import Problem
+
+# Floor on |C'| in both kernels (parametric units, m per unit u): where a curve stops, the
+# curvature of the turn it makes there grows without bound, and flooring the speed (not
+# dividing 0 by 0) keeps J continuous into an exact stall, the same in the cost and its
+# gradient.
+_MIN_SPEED = 1e-9
 
 __all__ = ["TERMS", "CostResult", "cost", "cost_and_gradient", "gradient_bases", "menger_curvature"]
 
@@ -69,7 +78,9 @@ class CostResult:
         or beyond), ``bounds`` (P, S) m (distance to the airspace's walls, negative outside),
         ``speed`` (P, S) m/s and ``acceleration`` (P, S) m/s^2 (flown at cruise speed over
         the curve's length, as the dynamics term has them), ``residual`` (P, W) m (waypoint
-        distance to the curve at its parameter).
+        distance to the curve at its parameter). A polyline's ``kappa``, ``speed`` and
+        ``acceleration`` are at its vertices, ``points``, ``clearance`` and ``bounds`` along
+        its segments.
     """
 
     total: np.ndarray
@@ -121,11 +132,15 @@ def _terms_from_samples(
     knots: np.ndarray,
     degree: int,
     samples: bool = False,
+    along: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> CostResult:
     """The term formulas, shared by cubic batches and polylines. Arrays are ``(P, S, ...)``.
 
-    The per-sample integrands are summed by a compiled kernel (:func:`_integrals`): for one
-    spline, numpy's per-call overhead on ~40 small calls would cost ten times the arithmetic.
+    ``along`` = ``(points, ds)`` where the obstacle term is integrated instead of at
+    ``points`` (a polyline: its curvature sits at its vertices, its clearance along its
+    segments). The per-sample integrands are summed by a compiled kernel
+    (:func:`_integrals`): for one spline, numpy's per-call overhead on ~40 small calls would
+    cost ten times the arithmetic.
     """
     cfg = problem.cost_config
     m = cfg.clearance_margin_m
@@ -133,14 +148,16 @@ def _terms_from_samples(
     L = ds.sum(axis=-1)
     dev = at_waypoints - problem.waypoints
     sq_dev = np.einsum("...i,...i->...", dev, dev)
-    clearance = problem.band.distance(points)
-    bounds = problem.scenario.bounds_distance(points)
+    points_o, ds_o = (points, ds) if along is None else along
+    clearance = problem.band.distance(points_o)
+    bounds = problem.scenario.bounds_distance(points_o)
     integral = np.empty((P, 3))
     _integrals(
         ds,
         kappa,
         vel,
         acc,
+        ds_o,
         clearance,
         bounds,
         problem.limit_scale,
@@ -164,7 +181,7 @@ def _terms_from_samples(
     extra = None
     if samples:
         extra = {
-            "points": points,
+            "points": points_o,
             "kappa": kappa,
             "clearance": clearance,
             "bounds": bounds,
@@ -204,9 +221,12 @@ def _kinematics(V, A, weights, v_cruise, ds, kappa, vel, acc):
             va = vx * ax + vy * ay + vz * az
             aa = ax * ax + ay * ay + az * az
             sp = math.sqrt(vv)
+            if sp < _MIN_SPEED:
+                sp = _MIN_SPEED
+                vv = sp * sp
             ds[p, s] = sp * weights[s]
             L += ds[p, s]
-            kappa[p, s] = math.sqrt(max(vv * aa - va * va, 0.0)) / max(vv * sp, 1e-27)
+            kappa[p, s] = math.sqrt(max(vv * aa - va * va, 0.0)) / (vv * sp)
             vel[p, s] = sp
             acc[p, s] = math.sqrt(aa)
         inv_T = v_cruise / L
@@ -216,13 +236,14 @@ def _kinematics(V, A, weights, v_cruise, ds, kappa, vel, acc):
 
 
 @njit(cache=True, error_model="numpy")
-def _integrals(ds, kappa, vel, acc, clearance, bounds, scale, reach, inv_m, inv_a, out):
+def _integrals(ds, kappa, vel, acc, ds_o, clearance, bounds, scale, reach, inv_m, inv_a, out):
     """``int kappa^2 ds``, the dynamics integral and the obstacle integral, ``(P, 3)``.
 
     Dynamics: ``relu(scale_i * value_i + offset_i)^2`` summed over the rows speed / v_max,
     acceleration / a_max, curvature / kappa_max (offset -1) and 1 - speed / v_min.
     Obstacle: ``x^2 (1 + x^2)`` of the buffer-band depth ``relu(reach - d) / m`` plus the same
-    of the airspace depth ``relu(-d_bounds) / a``.
+    of the airspace depth ``relu(-d_bounds) / a``, over its own samples (weights ``ds_o``,
+    ``(P, S_o)``): a cubic's are the same, a polyline's lie along its segments.
     """
     P, S = ds.shape
     for p in range(P):
@@ -236,10 +257,11 @@ def _integrals(ds, kappa, vel, acc, clearance, bounds, scale, reach, inv_m, inv_
             r2 = max(k * scale[2] - 1.0, 0.0)
             r3 = max(v * scale[3] + 1.0, 0.0)
             y += (r0 * r0 + r1 * r1 + r2 * r2 + r3 * r3) * w
+        for s in range(ds_o.shape[1]):
             x = max(reach - clearance[p, s], 0.0) * inv_m
             b = max(-bounds[p, s], 0.0) * inv_a
             x, b = x * x, b * b
-            o += (x * (1.0 + x) + b * (1.0 + b)) * w
+            o += (x * (1.0 + x) + b * (1.0 + b)) * ds_o[p, s]
         out[p, 0], out[p, 1], out[p, 2] = c, y, o
 
 
@@ -258,6 +280,7 @@ def cost(
         Waypoints, scenario and :class:`~uav_spline_env.config.CostConfig`.
     knots : ndarray, shape (m,) or (P, m)
     control_points : ndarray, shape (n, 3) or (P, n, 3)
+        A single knot vector (or control polygon) is shared by the other's batch.
     degree : int
     samples : bool
         Also return the per-sample quantities (:attr:`CostResult.samples`).
@@ -267,8 +290,7 @@ def cost(
     CostResult
         ``total`` and ``terms`` of shape ``(P,)`` (``(1,)`` for a single spline).
     """
-    knots = np.asarray(knots, dtype=float)
-    c = np.asarray(control_points, dtype=float)
+    knots, c = batch_shapes(np.asarray(knots, dtype=float), np.asarray(control_points, dtype=float))
     if degree == 1:
         return _polyline_cost(problem, np.atleast_2d(knots), c.reshape((-1,) + c.shape[-2:]))
     # One pass over the cost samples and the waypoint parameters together.
@@ -295,8 +317,14 @@ def _polyline_cost(problem: Problem, knots: np.ndarray, c: np.ndarray) -> CostRe
     v = problem.cost_config.limits.v_cruise_mps
     vel = np.full_like(ds, v)
     acc = v * v * kappa
-    at_wp = np.stack([Spline(kn, ci, 1)(problem.params) for kn, ci in zip(knots, c, strict=True)])
-    return _terms_from_samples(problem, c, ds, kappa, vel, acc, at_wp, knots, 1)
+    # The obstacle term along the segments, at the S uniform parameters every curve is
+    # sampled at (the vertices alone, up to ~100 m apart, step over a 10 m margin band).
+    lines = [Spline(kn, ci, 1) for kn, ci in zip(knots, c, strict=True)]
+    X = np.stack([line(problem.sample_params) for line in lines])
+    speed = np.stack([np.linalg.norm(line(problem.sample_params, 1), axis=-1) for line in lines])
+    at_wp = np.stack([line(problem.params) for line in lines])
+    along = (X, speed * problem.sample_weights)
+    return _terms_from_samples(problem, c, ds, kappa, vel, acc, at_wp, knots, 1, along=along)
 
 
 def cost_and_gradient(
@@ -366,7 +394,7 @@ def cost_and_gradient(
         float(_knot_term(np.asarray(knots, dtype=float), problem.degree)),
         obstacle,
     )
-    total = sum(getattr(w, name) * t for name, t in zip(TERMS, terms, strict=True))
+    total = sum(float(wi) * t for wi, t in zip(problem.weight_vector, terms, strict=True))
     grad = B0.T @ gX + B1.T @ gV + B2.T @ gA + Bw.T @ gXw
     return float(total), grad
 
@@ -390,7 +418,7 @@ def _sample_terms_and_gradient(X, V, A, ws, d, grad_d, bounds, wt, lim, k, sums,
     L = 0.0
     for s in range(S):
         vv = V[s, 0] * V[s, 0] + V[s, 1] * V[s, 1] + V[s, 2] * V[s, 2]
-        speed[s] = max(math.sqrt(vv), 1e-9)
+        speed[s] = max(math.sqrt(vv), _MIN_SPEED)
         L += ws[s] * speed[s]
     curvature, dynamics, obstacle, gl = 0.0, 0.0, 0.0, 0.0
     for s in range(S):
@@ -424,11 +452,7 @@ def _sample_terms_and_gradient(X, V, A, ws, d, grad_d, bounds, wt, lim, k, sums,
         gl += e * (dvel * (-vel / L) + 2.0 * r2 * (-2.0 * acc / L) / amax)
         # obstacle band and airspace
         x = max(b + m - d[s], 0.0) / m
-        jmin, db = 0, X[s, 0] - bounds[0, 0]
-        for j in range(1, 6):
-            g = X[s, j] - bounds[j, 0] if j < 3 else bounds[j - 3, 1] - X[s, j - 3]
-            if g < db:
-                jmin, db = j, g
+        db, jmin = nearest_wall(X[s], bounds)
         y = max(-db, 0.0) / air
         pen = x * x * (1.0 + x * x) + y * y * (1.0 + y * y)
         obstacle += pen * ds / m

@@ -20,7 +20,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-__all__ = ["Box", "ClearanceBand", "Cylinder", "Obstacle", "ObstacleField", "Scenario"]
+__all__ = [
+    "Box",
+    "ClearanceBand",
+    "Cylinder",
+    "Obstacle",
+    "ObstacleField",
+    "Scenario",
+    "nearest_wall",
+]
 
 #: Most cells a side of a :class:`ClearanceBand` grid (bounds the memory of far-flung obstacles).
 MAX_BAND_CELLS = 256
@@ -124,7 +132,12 @@ class Scenario:
         return self._bands[key]
 
     def bounds_distance(self, points: np.ndarray) -> np.ndarray:
-        """Distance from each point to the airspace boundary, m, negative outside; ``(...,)``."""
+        """Gap from each point to the nearest airspace wall, m; ``(...,)``.
+
+        ``min`` over the axes of the distance to that axis's two walls: the exact distance
+        to the boundary inside, minus the largest per-axis excess outside (not the Euclidean
+        distance to the box there).
+        """
         flat, shape = _flat_points(points)
         out = np.empty(len(flat))
         _bounds_distance(flat, self._bounds, out)
@@ -385,12 +398,25 @@ def _flat_points(points: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
 
 
 @njit(cache=True)
+def nearest_wall(x, bounds):
+    """Gap from point ``x`` (3,) to the nearest airspace wall, m, and that wall's index.
+
+    Walls 0-2 are the lower x, y, z bounds (the gap grows with the coordinate), 3-5 the upper
+    ones (it shrinks); the gap is negative outside (:meth:`Scenario.bounds_distance`). Compiled,
+    shared by the cost's kernels.
+    """
+    jmin, d = 0, x[0] - bounds[0, 0]
+    for j in range(1, 6):
+        g = x[j] - bounds[j, 0] if j < 3 else bounds[j - 3, 1] - x[j - 3]
+        if g < d:
+            jmin, d = j, g
+    return d, jmin
+
+
+@njit(cache=True)
 def _bounds_distance(points, bounds, out):
     for i in range(points.shape[0]):
-        d = np.inf
-        for a in range(3):
-            d = min(d, points[i, a] - bounds[a, 0], bounds[a, 1] - points[i, a])
-        out[i] = d
+        out[i] = nearest_wall(points[i], bounds)[0]
 
 
 # The band's per-point work is a short loop over a cell's few candidates: compiled, because in

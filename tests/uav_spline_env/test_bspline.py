@@ -128,6 +128,40 @@ def test_spline_call_and_to_scipy():
         Spline(t, np.zeros((9, 3)))
 
 
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda t: t * 2, "clamped on"),  # on [0, 2]: the cost samples only [0, 1]
+        (lambda t: np.r_[t[:5], t[6], t[5], t[7:]], r"knots\[6\]: .* below"),
+        (lambda t: np.r_[t[:5], [t[5]] * 4, t[9:]], "repeated more than degree"),
+        (lambda t: np.r_[t[:4], 1.0, t[5:]], r"knots\[5\]: .* below"),
+        (lambda t: np.r_[t[:9], 1.0, t[10:]], "strictly inside"),
+        (lambda t: np.r_[t[:5], np.nan, t[6:]], r"knots\[5\]: must be finite"),
+    ],
+)
+def test_spline_refuses_knots_scipy_would_misread(edit, message):
+    t = _random_knots(np.random.default_rng(4), 1, 6)[0]
+    c = np.zeros((10, 3))
+    Spline(np.r_[t[:5], [t[5]] * 3, t[8:]], c)  # a knot of multiplicity 3 is a cubic's C0 corner
+    with pytest.raises(ValueError, match=message):
+        Spline(edit(t), c)
+    with pytest.raises(ValueError, match="control_points"):
+        Spline(t, np.zeros((10, 2)))
+
+
+def test_shared_knots_with_a_batch_of_control_points():
+    rng = np.random.default_rng(5)
+    t = _random_knots(rng, 1, 6)[0]
+    c = rng.normal(size=(4, 10, 3))
+    u = np.linspace(0, 1, 33)
+    X, V = evaluate_batch(t, c, u, 3, 1)
+    for p in range(4):
+        np.testing.assert_allclose(X[p], BSpline(t, c[p], 3)(u), atol=1e-12)
+        np.testing.assert_allclose(V[p], BSpline(t, c[p], 3)(u, nu=1), atol=1e-10)
+    X2 = evaluate_batch(np.stack([t, t]), c[0], u, 3, 0)[0]
+    np.testing.assert_allclose(X2, np.stack([X[0], X[0]]), atol=1e-12)
+
+
 def test_unpinned_fit_equals_make_lsq_spline():
     rng = np.random.default_rng(4)
     x = np.r_[0, np.sort(rng.uniform(0, 1, 58)), 1]

@@ -91,3 +91,47 @@ def test_polyline_cost_counts_its_corners(paper_problem):
     res = cost(pb, poly.knots, poly.control_points, 1)
     assert res.terms["data"][0] == pytest.approx(0.0, abs=1e-12)
     assert res.terms["curvature"][0] > 0
+
+
+def test_a_shared_knot_vector_scores_a_batch_of_control_points(paper_problem):
+    pb = paper_problem
+    knots = pb.full_knots(pb.chord_knots())
+    c = pb.fit(pb.chord_knots())
+    batch = pb.cost(knots, np.stack([c, c + 1.0]))
+    for i, ci in enumerate((c, c + 1.0)):
+        assert batch.total[i] == pytest.approx(pb.cost(knots, ci).total[0], rel=1e-12)
+
+
+def test_a_stall_is_scored_the_same_by_the_cost_and_its_gradient(paper_problem):
+    # The second control point on the first: the curve leaves the start at rest and turns
+    # there, a curvature without bound that J must not score as free.
+    pb = paper_problem
+    knots = pb.full_knots(pb.chord_knots())
+    c = pb.fit(pb.chord_knots())
+    J_fit = pb.cost(knots, c).total[0]
+    stall = c.copy()
+    stall[1] = stall[0]
+    J = pb.cost(knots, stall).total[0]
+    assert J > 1e9 * J_fit
+    assert cost_and_gradient(pb, knots, stall, gradient_bases(pb, knots))[0] == pytest.approx(
+        J, rel=1e-9
+    )
+
+
+def test_polyline_obstacle_term_is_taken_along_its_segments(paper_problem):
+    pb = paper_problem
+    poly = pb.polyline()
+    res = cost(pb, poly.knots, poly.control_points, 1)
+    # The same integrand, by a 0.25 m midpoint rule along every segment.
+    a, b = poly.control_points[:-1], poly.control_points[1:]
+    seg = np.linalg.norm(b - a, axis=1)
+    pts, ds = [], []
+    for ai, bi, L in zip(a, b, seg, strict=True):
+        n = max(int(L / 0.25), 1)
+        pts.append(ai + ((np.arange(n) + 0.5) / n)[:, None] * (bi - ai))
+        ds.append(np.full(n, L / n))
+    m = pb.cost_config.clearance_margin_m
+    x = np.maximum(pb.scenario.buffer + m - pb.scenario.signed_distance(np.vstack(pts)), 0) / m
+    dense = np.sum((x**2 + x**4) * np.concatenate(ds)) / m
+    assert dense > 1.0
+    assert res.terms["obstacle"][0] == pytest.approx(dense, rel=0.05)

@@ -49,6 +49,10 @@ def test_round_trip_and_scipy_reproduces_the_curve(solution, tmp_path):
         (lambda d: d.update(evaluations="3"), "evaluations: must be an integer"),
         (lambda d: d.update(seed="0"), "seed: must be an integer"),
         (lambda d: d.update(inputs=5), "inputs: must be a string"),
+        (lambda d: d["knots"].__setitem__(5, 2.0), "knots[6]: "),
+        (lambda d: d.update(knots=[2 * t for t in d["knots"]]), "knots: must start with"),
+        (lambda d: d.update(control_points=[p[:2] for p in d["control_points"]]),
+         "control_points: must be (n, 3)"),
     ],
 )
 def test_a_damaged_file_is_refused_naming_it_and_the_field(solution, tmp_path, edit, message):
