@@ -51,6 +51,13 @@ _ZOO_KEYS = {
     "checkpoint_freq",
 }
 
+#: rl-zoo3 keys this trainer does not implement (refused rather than silently ignored).
+_UNSUPPORTED_KEYS = ("env_wrapper", "frame_stack", "callback", "vec_env_wrapper")
+
+#: Values rl-zoo3 writes as Python source, and the keys that take ``lin_<value>`` schedules.
+_SOURCE_KEYS = ("policy_kwargs", "replay_buffer_kwargs", "normalize")
+_SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
+
 _CHECKPOINT = re.compile(r"model_(\d+)_steps\.zip$")
 
 
@@ -111,14 +118,108 @@ def _algo_class(name: str):
     return classes[name]
 
 
-def _literal(text: Any) -> Any:
-    """rl-zoo3 writes some values as Python source (``"dict(net_arch=[64, 64])"``)."""
+def _python_value(text: Any) -> Any:
+    """A value rl-zoo3 writes as Python source, e.g. ``"dict(net_arch=[64, 64],
+    activation_fn=nn.ReLU)"``: literals, ``dict(...)`` and torch names (``nn.*``, ``th.*``,
+    ``torch.*``) only. Anything else raises ``ValueError``; non-strings pass through."""
     if not isinstance(text, str):
         return text
-    tree = ast.parse(text, mode="eval").body
-    if isinstance(tree, ast.Call) and isinstance(tree.func, ast.Name) and tree.func.id == "dict":
-        return {kw.arg: ast.literal_eval(kw.value) for kw in tree.keywords}
-    return ast.literal_eval(tree)
+    import torch
+
+    roots = {"nn": torch.nn, "th": torch, "torch": torch}
+
+    def value(node: ast.AST) -> Any:
+        if isinstance(node, ast.Call):
+            if not (isinstance(node.func, ast.Name) and node.func.id == "dict") or node.args:
+                raise ValueError(f"only dict(key=value, ...) calls, got {ast.unparse(node)}")
+            if any(kw.arg is None for kw in node.keywords):
+                raise ValueError("dict(**...) is not supported")
+            return {kw.arg: value(kw.value) for kw in node.keywords}
+        if isinstance(node, ast.Attribute):
+            names = [node.attr]
+            base = node.value
+            while isinstance(base, ast.Attribute):
+                names.append(base.attr)
+                base = base.value
+            if not (isinstance(base, ast.Name) and base.id in roots):
+                raise ValueError(f"unknown name {ast.unparse(node)} (torch names: nn.*, th.*)")
+            obj = roots[base.id]
+            for name in reversed(names):
+                if not hasattr(obj, name):
+                    raise ValueError(f"unknown name {ast.unparse(node)}")
+                obj = getattr(obj, name)
+            return obj
+        if isinstance(node, ast.List):
+            return [value(e) for e in node.elts]
+        if isinstance(node, ast.Tuple):
+            return tuple(value(e) for e in node.elts)
+        if isinstance(node, ast.Dict):
+            if any(k is None for k in node.keys):
+                raise ValueError("{**...} is not supported")
+            return {value(k): value(v) for k, v in zip(node.keys, node.values, strict=True)}
+        return ast.literal_eval(node)
+
+    return value(ast.parse(text, mode="eval").body)
+
+
+def _schedule(text: Any) -> Any:
+    """rl-zoo3's ``lin_<value>``: linear from ``value`` to 0 over the run; numbers pass."""
+    if not isinstance(text, str):
+        return text
+    from stable_baselines3.common.utils import LinearSchedule
+
+    kind, _, start = text.partition("_")
+    if kind != "lin":
+        raise ValueError(f"expected a number or lin_<value>, got {text!r}")
+    return LinearSchedule(float(start), 0.0, 1.0)
+
+
+def parse_hyperparams(hp: dict[str, Any], where: str) -> dict[str, Any]:
+    """An rl-zoo3 entry as SB3 takes it: Python-source values evaluated, ``lin_`` schedules.
+
+    ``where`` (``"FILE: ENV_ID"``) names the entry in errors. Refuses the rl-zoo3 keys this
+    trainer does not implement.
+    """
+    hp = dict(hp)
+    for key in _UNSUPPORTED_KEYS:
+        if key in hp:
+            raise InputError(f"{where}.{key}: not supported by uav-spline train (python -m "
+                             "rl_zoo3.train implements it)")
+    for key, parse in [(k, _python_value) for k in _SOURCE_KEYS] + [
+        (k, _schedule) for k in _SCHEDULE_KEYS
+    ]:
+        if key in hp:
+            try:
+                hp[key] = parse(hp[key])
+            except (SyntaxError, ValueError, TypeError) as exc:
+                raise InputError(f"{where}.{key}: cannot parse {hp[key]!r} ({exc})") from None
+    for key in ("normalize", "policy_kwargs", "env_kwargs", "replay_buffer_kwargs"):
+        allowed = (dict, bool) if key == "normalize" else (dict,)
+        if key in hp and not isinstance(hp[key], allowed):
+            raise InputError(f"{where}.{key}: expected a mapping, got {hp[key]!r}")
+    return hp
+
+
+def _recordable(raw: dict[str, Any], parsed: dict[str, Any]) -> dict[str, Any]:
+    """The entry for ``config.json``: parsed values where JSON holds them (so ``load_policy``
+    reads ``normalize`` and ``env_kwargs`` without this parser), else as written
+    (``"lin_3e-4"``, ``"dict(activation_fn=nn.ReLU)"``)."""
+    out = {}
+    for key, value in parsed.items():
+        try:
+            out[key] = json.loads(json.dumps(value))
+        except (TypeError, ValueError):
+            out[key] = raw[key]
+    return out
+
+
+def _recorded(out: Path) -> dict[str, Any] | None:
+    """The ``config.json`` of the run in ``out``, or None when it has none readable."""
+    try:
+        data = json.loads((out / "config.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
 
 
 def load_hyperparams(algo: str, env_id: str, path: Path | None = None) -> dict[str, Any]:
@@ -127,11 +228,16 @@ def load_hyperparams(algo: str, env_id: str, path: Path | None = None) -> dict[s
     Returns
     -------
     dict
-        The entry with ``policy_kwargs`` and ``normalize`` parsed into Python objects.
+        The entry as SB3 takes it (:func:`parse_hyperparams`).
     """
+    path = path or HYPERPARAMS_DIR / f"{algo}.yml"
+    return parse_hyperparams(_read_entry(path, env_id), f"{path}: {env_id}")
+
+
+def _read_entry(path: Path, env_id: str) -> dict[str, Any]:
+    """The entry for ``env_id`` in the YAML file ``path``, as written."""
     import yaml
 
-    path = path or HYPERPARAMS_DIR / f"{algo}.yml"
     try:
         table = yaml.safe_load(Path(path).read_text())
     except (OSError, yaml.YAMLError) as exc:
@@ -142,16 +248,7 @@ def load_hyperparams(algo: str, env_id: str, path: Path | None = None) -> dict[s
         raise InputError(f"{path}: no entry for {env_id!r}; entries: {', '.join(table)}")
     if not isinstance(table[env_id], dict):
         raise InputError(f"{path}: {env_id}: expected a mapping of hyperparameters")
-    hp = dict(table[env_id])
-    for key in ("policy_kwargs", "normalize"):
-        if key in hp:
-            try:
-                hp[key] = _literal(hp[key])
-            except (SyntaxError, ValueError) as exc:
-                raise InputError(
-                    f"{path}: {env_id}.{key}: cannot parse {hp[key]!r} ({exc})"
-                ) from None
-    return hp
+    return dict(table[env_id])
 
 
 def _check_constructor_keys(algo_cls, hp: dict[str, Any], path: Path | None) -> None:
@@ -230,12 +327,23 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     )
 
     algo_cls = _algo_class(cfg.algo)
-    hp = load_hyperparams(cfg.algo, cfg.env_id, cfg.hyperparams)
-    _check_constructor_keys(algo_cls, hp, cfg.hyperparams or HYPERPARAMS_DIR / f"{cfg.algo}.yml")
-    # Small MLPs: one thread is fastest and leaves the other cores to the env workers.
-    torch.set_num_threads(1)
     out = Path(cfg.out)
     check_output(out, "--out", folder=True)
+    recorded = _recorded(out) if resume else None
+    for key, flag in (("env_id", "--env"), ("algo", "--algo")):
+        if recorded is not None and recorded.get(key, getattr(cfg, key)) != getattr(cfg, key):
+            raise InputError(f"{flag}: {out} was trained with {flag} {recorded[key]}; "
+                             "resume it with that")
+    hp_path = cfg.hyperparams or HYPERPARAMS_DIR / f"{cfg.algo}.yml"
+    raw = _read_entry(hp_path, cfg.env_id)
+    hp = parse_hyperparams(raw, f"{hp_path}: {cfg.env_id}")
+    if recorded is not None:
+        raw, hp = _resumed_hyperparams(out, recorded, raw, hp, hp_path)
+        hp_path = out / "config.json"
+    _check_constructor_keys(algo_cls, hp, hp_path)
+    record = _recordable(raw, hp)
+    # Small MLPs: one thread is fastest and leaves the other cores to the env workers.
+    torch.set_num_threads(1)
     previous = latest_checkpoint(out) if resume else None
     if resume and previous is None and (out / "model.zip").exists():
         previous = (out / "model.zip", out / "vecnormalize.pkl", -1)
@@ -255,12 +363,10 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         # A fresh run would mix its checkpoints with the old run's, and --resume pick theirs.
         raise InputError(f"--out: {out} already holds a training run; pass --resume to "
                          "continue it, or choose another folder")
-    out.mkdir(parents=True, exist_ok=True)
     norm = hp.get("normalize", False)
-    norm_kwargs = (
-        norm if isinstance(norm, dict) else {"norm_obs": bool(norm), "norm_reward": bool(norm)}
-    )
-    gamma = float(hp.get("gamma", 0.99))
+    norm_kwargs = dict(norm) if isinstance(norm, dict) else {"norm_obs": norm, "norm_reward": norm}
+    # As rl-zoo3: a gamma among the VecNormalize kwargs is the return normaliser's own.
+    gamma = float(norm_kwargs.pop("gamma", hp.get("gamma", 0.99)))
 
     venv = _make_envs(cfg, hp, "train", cfg.n_envs, cfg.seed)
     eval_env = _make_envs(cfg, hp, "test", 1, cfg.seed + 10_000)
@@ -289,17 +395,23 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
                 logger.warning("no replay buffer beside %s: it starts empty", model_path)
         logger.info("resumed from %s at %d steps", model_path, model.num_timesteps)
     else:
-        venv = VecNormalize(venv, gamma=gamma, **norm_kwargs)
-        ctor = {k: _literal(v) for k, v in hp.items() if k not in _ZOO_KEYS}
-        model = algo_cls(
-            hp.get("policy", "MlpPolicy"),
-            venv,
-            seed=cfg.seed,
-            verbose=0,
-            device="cpu",
-            tensorboard_log=str(out / "tb"),
-            **ctor,
-        )
+        ctor = {k: v for k, v in hp.items() if k not in _ZOO_KEYS}
+        try:
+            venv = VecNormalize(venv, gamma=gamma, **norm_kwargs)
+            model = algo_cls(
+                hp.get("policy", "MlpPolicy"),
+                venv,
+                seed=cfg.seed,
+                verbose=0,
+                device="cpu",
+                tensorboard_log=str(out / "tb"),
+                **ctor,
+            )
+        except (TypeError, ValueError, AssertionError) as exc:
+            # A value of the wrong type or range in the user's file; nothing written yet.
+            venv.close()
+            eval_env.close()
+            raise InputError(f"{hp_path}: {cfg.env_id}: {type(exc).__name__}: {exc}") from None
     done = model.num_timesteps
     remaining = cfg.timesteps - done
     if remaining <= 0:
@@ -310,9 +422,10 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         if _final_steps(out) != done:
             # A checkpoint at or past the target, newer than the final model: it becomes it.
             _save_final(model, venv, out)
-            _write_config(out, cfg, hp, resumed_at=done, num_timesteps=done)
+            _write_config(out, cfg, record, resumed_at=done, num_timesteps=done)
         return out / "model.zip"
-    _write_config(out, cfg, hp, resumed_at=done if previous else None)
+    out.mkdir(parents=True, exist_ok=True)
+    _write_config(out, cfg, record, resumed_at=done if previous else None)
 
     off_policy = hasattr(model, "replay_buffer")
     every = max(cfg.checkpoint_freq // cfg.n_envs, 1)
@@ -373,7 +486,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     _write_config(
         out,
         cfg,
-        hp,
+        record,
         resumed_at=done if previous else None,
         wall_time_s=wall,
         steps_per_s=(model.num_timesteps - done) / max(wall, 1e-9),
@@ -413,13 +526,41 @@ def _save_final(model, venv, out: Path) -> None:
     _save_checkpoint(model, venv, out / "checkpoints")
 
 
-def _write_config(out: Path, cfg: TrainConfig, hp: dict[str, Any], **extra: Any) -> None:
+def _resumed_hyperparams(
+    out: Path, recorded: dict[str, Any], raw: dict[str, Any], hp: dict[str, Any], hp_path: Path
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The hyperparameters a resumed run continues with, as written and parsed: those it
+    recorded (the model keeps its saved ones, and its envs and statistics must match them),
+    with a warning when the YAML file now says otherwise."""
+    before = recorded.get("hyperparams")
+    if not isinstance(before, dict):
+        return raw, hp  # a run from before config.json recorded them
+    ignore = {"n_envs", "n_timesteps"}
+    now = _recordable(raw, hp)
+    changed = sorted(k for k in set(before) | set(now)
+                     if k not in ignore and before.get(k) != now.get(k))
+    if changed:
+        logger.warning("%s now differs from the run in %s in %s; the resumed run keeps what it "
+                       "was trained with", hp_path, out, ", ".join(changed))
+    entry = {k: v for k, v in before.items() if k not in ignore}
+    return entry, parse_hyperparams(entry, f"{out / 'config.json'}: hyperparams")
+
+
+def _write_config(out: Path, cfg: TrainConfig, record: dict[str, Any], **extra: Any) -> None:
+    """``config.json``: the CLI arguments, the hyperparameters as run (``record``, from
+    :func:`_recordable`) and the versions, plus ``extra`` (step counts, wall time)."""
+    from importlib.metadata import PackageNotFoundError, version
+
     import gymnasium
     import stable_baselines3
     import torch
 
     from uav_spline_env.solution import write_json_atomic
 
+    try:
+        package = version("uav-spline-env")
+    except PackageNotFoundError:
+        package = None
     data = {
         "algo": cfg.algo,
         "env_id": cfg.env_id,
@@ -429,20 +570,21 @@ def _write_config(out: Path, cfg: TrainConfig, hp: dict[str, Any], **extra: Any)
         "vec_env": cfg.vec_env,
         "eval_freq": cfg.eval_freq,
         "checkpoint_freq": cfg.checkpoint_freq,
+        "eval_episodes": cfg.eval_episodes,
+        "progress_bar": cfg.progress_bar,
+        "hyperparams_file": str(cfg.hyperparams or HYPERPARAMS_DIR / f"{cfg.algo}.yml"),
         # As run: the CLI's --n-envs and --timesteps take the place of rl-zoo3's keys.
-        "hyperparams": {
-            k: (v if isinstance(v, int | float | str | bool | list | dict) else repr(v))
-            for k, v in {**hp, "n_envs": cfg.n_envs, "n_timesteps": cfg.timesteps}.items()
-        },
+        "hyperparams": {**record, "n_envs": cfg.n_envs, "n_timesteps": cfg.timesteps},
         "versions": {
             "python": platform.python_version(),
+            "uav_spline_env": package,
             "torch": torch.__version__,
             "stable_baselines3": stable_baselines3.__version__,
             "gymnasium": gymnasium.__version__,
         },
         **extra,
     }
-    write_json_atomic(out / "config.json", json.loads(json.dumps(data, default=str)))
+    write_json_atomic(out / "config.json", data)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -12,7 +12,8 @@ import yaml
 
 import uav_spline_env  # noqa: F401 - registers the ids
 from training.cli import main
-from training.train import HYPERPARAMS_DIR, load_hyperparams
+from training.errors import InputError
+from training.train import HYPERPARAMS_DIR, load_hyperparams, parse_hyperparams
 
 
 def _small_hyperparams(tmp_path: Path, algo: str, env_id: str, **overrides) -> Path:
@@ -33,6 +34,39 @@ def test_hyperparameter_files_parse_and_use_registered_ids(algo):
         hp = load_hyperparams(algo, env_id)
         assert isinstance(hp.get("policy_kwargs", {}), dict)
         assert hp["policy"] == "MlpPolicy"
+
+
+def test_rl_zoo3_values_are_parsed_as_rl_zoo3_does():
+    import torch
+    from stable_baselines3.common.utils import LinearSchedule
+
+    hp = parse_hyperparams(
+        {
+            "learning_rate": "lin_3e-4",
+            "clip_range": 0.2,
+            "ent_coef": "auto_0.1",
+            "policy_kwargs": "dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU, "
+                             "optimizer_class=th.optim.Adam, log_std_init=-1.0)",
+            "normalize": "dict(norm_obs=True, norm_reward=False, gamma=0.9)",
+        },
+        "f.yml: Id",
+    )
+    assert isinstance(hp["learning_rate"], LinearSchedule)
+    assert hp["learning_rate"](1.0) == pytest.approx(3e-4) and hp["learning_rate"](0.0) == 0.0
+    assert hp["clip_range"] == 0.2 and hp["ent_coef"] == "auto_0.1"
+    assert hp["policy_kwargs"] == {"net_arch": {"pi": [64], "vf": [64]},
+                                   "activation_fn": torch.nn.ReLU,
+                                   "optimizer_class": torch.optim.Adam, "log_std_init": -1.0}
+    assert hp["normalize"]["gamma"] == 0.9
+    for entry, message in [
+        ({"policy_kwargs": "__import__('os').system('true')"}, "policy_kwargs: cannot parse"),
+        ({"policy_kwargs": "dict(activation_fn=os.path)"}, "unknown name"),
+        ({"learning_rate": "exp_3e-4"}, "learning_rate: cannot parse"),
+        ({"normalize": "[1, 2]"}, "normalize: expected a mapping"),
+        ({"frame_stack": 4}, "frame_stack: not supported"),
+    ]:
+        with pytest.raises(InputError, match=message):
+            parse_hyperparams(entry, "f.yml: Id")
 
 
 def test_tiny_train_then_resume_continues(tmp_path: Path):
@@ -80,7 +114,7 @@ def test_tiny_train_then_resume_continues(tmp_path: Path):
     assert main([*common, "--timesteps", "1280", "--resume"]) == 0
 
 
-def test_short_run_resumes_from_its_final_model(tmp_path: Path):
+def test_short_run_resumes_from_its_final_model(tmp_path: Path, caplog, capsys):
     from stable_baselines3 import PPO
 
     conf = _small_hyperparams(tmp_path, "ppo", "UavSplinePlace-v0", n_steps=64, batch_size=64,
@@ -90,8 +124,26 @@ def test_short_run_resumes_from_its_final_model(tmp_path: Path):
     common = ["train", "--n-envs", "1", "--out", str(out), "--no-progress", "--eval-freq",
               "1000", "--eval-episodes", "1", "--hyperparams", str(conf)]
     assert main([*common, "--timesteps", "128"]) == 0
-    assert main([*common, "--timesteps", "256", "--resume"]) == 0
-    assert PPO.load(out / "model.zip").num_timesteps == 256
+    recorded = json.loads((out / "config.json").read_text())
+    assert recorded["eval_episodes"] == 1 and recorded["hyperparams_file"] == str(conf)
+    # The file changes between the runs: the resumed run keeps what it was trained with (the
+    # model keeps its saved hyperparameters), and says so.
+    (tmp_path / "changed").mkdir()
+    changed = _small_hyperparams(tmp_path / "changed", "ppo", "UavSplinePlace-v0", n_steps=64,
+                                 batch_size=64, n_epochs=3, learning_rate="lin_1e-2",
+                                 env_kwargs={"bank_size": 2})
+    resumed = [a if a != str(conf) else str(changed) for a in common]
+    with caplog.at_level("WARNING", logger="training.train"):
+        assert main([*resumed, "--timesteps", "256", "--resume"]) == 0
+    assert "learning_rate, n_epochs" in caplog.text
+    model = PPO.load(out / "model.zip")
+    assert model.num_timesteps == 256 and model.n_epochs == 1
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["hyperparams"]["n_epochs"] == 1 and cfg["hyperparams"]["learning_rate"] == 3e-4
+    # Another env or algorithm is refused by name, before anything is built.
+    assert main([*common, "--timesteps", "512", "--resume", "--env", "UavSpline-v0"]) == 2
+    assert main([*common, "--timesteps", "512", "--resume", "--algo", "sac"]) == 2
+    assert "trained with --algo ppo" in capsys.readouterr().err
     # Already there: nothing learned or rewritten, and the worker processes it started are
     # gone.
     before = {p: p.read_bytes() for p in (out / "model.zip", out / "config.json")}
