@@ -447,8 +447,8 @@ class GARefineSolver:
     1. The GA (:func:`run_ga`, the paper's fitness) searches the knots.
     2. Its ``candidates`` best distinct knot vectors (differing by more than half the minimum
        knot gap), and the chord-length knots (``include_chord``), are fitted and refined
-       (:func:`agents.refine.refine`); the best result is kept (safe first — collision-free
-       and inside the airspace —, then lowest J).
+       (:func:`agents.refine.refine`); the best result is kept (safe first — collision-free,
+       inside the airspace and without a cusp —, then lowest J).
     3. Polish, ``polish_rounds`` times: a short GA re-knots the refined curve
        (:func:`curve_fitness`: the knots whose least-squares fit to the curve has the lowest
        J), and the best re-knotted curve is refined again; kept if it is better. This

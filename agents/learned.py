@@ -31,6 +31,7 @@ import functools
 import hashlib
 import json
 import pickle
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -66,6 +67,7 @@ __all__ = [
     "DEFAULT_POLICY_DIR",
     "DEFAULT_SAMPLES",
     "DEFAULT_REFINE_POLICY_DIR",
+    "MAX_SAMPLES",
     "KnotPolicy",
     "PPOGASolver",
     "PPORefineEnvSolver",
@@ -84,6 +86,8 @@ DEFAULT_REFINE_POLICY_DIR = Path(__file__).resolve().parent / "policies" / "ppo_
 DEFAULT_SAMPLES = 48
 #: Scale of the policy's standard deviation for those draws.
 DEFAULT_TEMPERATURE = 2.0
+#: Most draws in one solve: all are fitted and scored in one batch (~45 kB each).
+MAX_SAMPLES = 4096
 
 #: The short GA of ``ppo+ga``: 10 % of the default 64 x 100 budget.
 GUIDED_GA = GAConfig(population=64, generations=10, stall_generations=10)
@@ -244,6 +248,9 @@ def load_policy(model_dir: str | Path | None = None) -> KnotPolicy:
 
     The folder holds ``model.zip``, ``config.json`` (the env id and env kwargs it was trained
     with) and, when it was trained with observation normalisation, ``vecnormalize.pkl``.
+    ``model_dir`` may also name a model file: one beside those two, or a run's checkpoint
+    ``DIR/checkpoints/model_<N>_steps.zip`` (with ``DIR/config.json`` and the statistics
+    saved with it, ``model_vecnormalize_<N>_steps.pkl``).
 
     Raises
     ------
@@ -265,7 +272,12 @@ def _load_policy(path: Path) -> KnotPolicy:
     folder = zip_path.parent
     if not zip_path.exists():
         raise SolverUnavailable(f"no trained policy at {zip_path}")
-    cfg_path = folder / "config.json"
+    cfg_path, stats = folder / "config.json", folder / "vecnormalize.pkl"
+    checkpoint = re.fullmatch(r"model_(\d+)_steps\.zip", zip_path.name)
+    if checkpoint and folder.name == "checkpoints":
+        # A run's checkpoint: the run's config, the statistics saved with that checkpoint.
+        cfg_path = folder.parent / "config.json"
+        stats = folder / f"model_vecnormalize_{checkpoint.group(1)}_steps.pkl"
     if not cfg_path.exists():
         raise SolverUnavailable(
             f"{cfg_path}: missing (uav-spline train writes it: the policy's env and settings)"
@@ -285,7 +297,6 @@ def _load_policy(path: Path) -> KnotPolicy:
     hyperparams = cfg.get("hyperparams", {}) or {}
     dim = int(np.prod(model.observation_space.shape))
     mean, var, clip_obs, eps = np.zeros(dim), np.ones(dim), np.inf, 0.0
-    stats = folder / "vecnormalize.pkl"
     if stats.exists():
         try:
             with open(stats, "rb") as fh:
@@ -342,8 +353,8 @@ class PPOSolver:
     policy: KnotPolicy = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        if int(self.samples) < 1 or not self.temperature >= 0:
-            raise ValueError("samples must be >= 1 and temperature >= 0")
+        if not 1 <= int(self.samples) <= MAX_SAMPLES or not self.temperature >= 0:
+            raise ValueError(f"samples must be in [1, {MAX_SAMPLES}] and temperature >= 0")
         policy = load_policy(self.model_dir)
         if policy.env_id != "UavSplinePlace-v0":
             raise SolverUnavailable(

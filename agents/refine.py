@@ -13,8 +13,9 @@ control points stay pinned to start and goal. The refinement concentrates on the
    its control points, so the curve is then inside the airspace. (The airspace penalty of J is
    too weak to keep a curve that starts in a corner of the airspace from grazing out of it.)
 
-If the result is still not *safe* — collision-free (clearance >= buffer) and inside the
-airspace, by the exact dense check of :func:`uav_spline_env.evaluation.evaluate` — the obstacle
+If the result is still not *safe* — collision-free (clearance >= buffer), inside the
+airspace and without a cusp (curvature at most ``max_curvature_per_m`` everywhere), by the
+exact dense check of :func:`uav_spline_env.evaluation.evaluate` — the obstacle
 weight (which also weighs the airspace penalty) is multiplied by ``obstacle_boost`` and both
 passes are repeated from the last result, at most ``max_retries`` times. The raised weight is
 only a tool: every candidate is scored with the problem's *original* cost configuration, and
@@ -85,6 +86,11 @@ class RefineConfig:
     max_retries : int
         Retries with a raised obstacle weight while the exact clearance is violated
         (default 3).
+    max_curvature_per_m : float
+        Tightest turn a safe curve may make anywhere, 1/m (default 1: a 1 m radius, 20 times
+        the default ``kappa_max``). A curve that stops and turns between J's samples (a cusp,
+        a hook at an end) passes J's curvature and dynamics terms almost unseen; the dense
+        check sees it, and such a curve is not safe.
     """
 
     local_iter: int = 60
@@ -93,6 +99,7 @@ class RefineConfig:
     step_m: float = 10.0
     obstacle_boost: float = 4.0
     max_retries: int = 3
+    max_curvature_per_m: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -108,8 +115,8 @@ class RefineResult:
     initial_cost : float
         J of the input spline.
     safe : bool
-        ``spline`` is collision-free and inside the airspace (exact dense check,
-        :func:`uav_spline_env.evaluation.evaluate`).
+        ``spline`` is collision-free, inside the airspace and without a cusp (exact dense
+        check, :func:`uav_spline_env.evaluation.evaluate`; ``RefineConfig.max_curvature_per_m``).
     evaluations : int
         J (and gradient) evaluations, all passes and retries.
     retries : int
@@ -132,12 +139,13 @@ class RefineResult:
 
 
 def _rank(safe: bool, cost: float) -> tuple[bool, float]:
-    """Order of results, highest best: safe (collision-free, inside the airspace), then lower J."""
+    """Order of results, highest best: safe (collision-free, inside the airspace, no cusp), then
+    lower J."""
     return safe, -cost
 
 
 def better(a: RefineResult, b: RefineResult) -> bool:
-    """Safe (collision-free, inside the airspace) beats unsafe; then lower J."""
+    """Safe (collision-free, inside the airspace, no cusp) beats unsafe; then lower J."""
     return _rank(a.safe, a.cost) > _rank(b.safe, b.cost)
 
 
@@ -262,7 +270,8 @@ def refine(problem: Problem, spline: Spline, config: RefineConfig | None = None)
 
     def exact_safe(c: np.ndarray) -> bool:
         m = evaluate(problem, Spline(knots, c, spline.degree)).metrics
-        return bool(m.collision_free and m.inside_bounds)
+        return bool(m.collision_free and m.inside_bounds
+                    and m.max_curvature_per_m <= cfg.max_curvature_per_m)
 
     J0 = original_cost(c0)
     candidates = [(J0, exact_safe(c0), c0, weights.obstacle)]
@@ -391,7 +400,7 @@ def escalate(
             break
     assert chosen is not None
     if not chosen[0].safe:
-        logger.warning("%s on %s: no safe (collision-free, in-bounds) curve found", name,
+        logger.warning("%s on %s: no safe (collision-free, in-bounds, cusp-free) curve found", name,
                        problem.scenario.name)
     return chosen[0], chosen[1], evaluations
 

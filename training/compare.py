@@ -29,7 +29,7 @@ import logging
 import os
 import re
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from multiprocessing import get_context
@@ -44,7 +44,7 @@ from training.errors import InputError, check_output
 from training.interrupts import sigint_ignored, sigterm_as_interrupt
 from training.report import format_markdown, read_rows, row_from_solution, row_key, write_rows
 from uav_spline_env.config import CostConfig, SplineConfig
-from uav_spline_env.evaluation import warm_up
+from uav_spline_env.evaluation import evaluate, warm_up
 from uav_spline_env.io import write_text_atomic
 from uav_spline_env.planner import PlanningError
 from uav_spline_env.problem import Problem
@@ -181,8 +181,10 @@ def task_key(task: Task) -> tuple[str, str, int]:
 
 
 def _finished(task: Task) -> Solution | None:
-    """The task's solution file if it holds this very run: readable, and written for the same
-    inputs (a scenario edited since, or another setting, means the run is redone)."""
+    """The task's solution file if it holds this very run: readable, written for the same
+    inputs (a scenario edited since, or another setting, means the run is redone), and its
+    J and metrics those of its curve (an edited file, or one from code that scores
+    differently, is redone too)."""
     path = Path(task.solution_path)
     if not path.is_file():
         return None
@@ -190,7 +192,11 @@ def _finished(task: Task) -> Solution | None:
         sol = read_solution(path)
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None
-    return sol if sol.inputs == task.inputs else None
+    if sol.inputs != task.inputs:
+        return None
+    if evaluate(Problem(task.scenario, task.waypoints), sol.spline) != sol.evaluation:
+        return None
+    return sol
 
 
 def _recover_rows(tasks: list[Task], rows: dict[tuple[str, str, int], dict[str, object]]) -> int:
@@ -340,6 +346,18 @@ def _figures(out: Path, problems: dict[str, Problem], tasks: list[Task]) -> None
         convergence_figure(histories, fig_dir / "convergence.png")
 
 
+def plan_scenarios(pairs: Sequence[tuple[Scenario, str]]) -> dict[str, Problem]:
+    """A problem per ``(scenario, source)`` pair, by scenario name; a planner error names
+    the source (the file) it came from."""
+    problems = {}
+    for s, source in pairs:
+        try:
+            problems[s.name] = Problem.from_scenario(s)
+        except PlanningError as exc:
+            raise PlanningError(f"{source}: {exc}") from None
+    return problems
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the comparison (the ``compare`` subcommand); returns the exit status."""
     pairs = scenario_sources(str(args.scenarios), "--scenarios")
@@ -352,12 +370,7 @@ def run(args: argparse.Namespace) -> int:
     check_output(out, "--out", folder=True)
     # Plan once here: planner errors surface before anything is written, and workers never
     # replan.
-    problems = {}
-    for s, source in pairs:
-        try:
-            problems[s.name] = Problem.from_scenario(s)
-        except PlanningError as exc:
-            raise PlanningError(f"{source}: {exc}") from None
+    problems = plan_scenarios(pairs)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

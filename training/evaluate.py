@@ -29,13 +29,13 @@ def _scenarios(spec: str, n: int):
 
     if spec in SPLITS:
         try:
-            return bank(spec, n)
+            return [(s, f"the {spec} split") for s in bank(spec, n)]
         except ValueError as exc:
             raise InputError(f"--n: {exc}") from None
     if spec not in SUITES and not Path(spec).exists():
         raise InputError(f"--scenarios: {spec!r} is not a split ({', '.join(SPLITS)}), a suite "
                          f"({', '.join(sorted(SUITES))}), a folder or a scenario file")
-    return [s for s, _ in scenario_sources(spec, "--scenarios")]
+    return scenario_sources(spec, "--scenarios")
 
 
 def evaluate_policy(
@@ -116,15 +116,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from agents.learned import MAX_SAMPLES
+
     if not args.model.exists():
         raise InputError(f"--model: {args.model} does not exist")
     if not (args.model / "model.zip").exists() and not args.model.is_file():
         raise InputError(f"--model: no model.zip in {args.model}")
-    if args.n <= 0 or args.samples <= 0:
-        raise InputError("--n and --samples must be positive")
+    if args.n <= 0 or not 1 <= args.samples <= MAX_SAMPLES:
+        raise InputError(f"--n must be positive and --samples in [1, {MAX_SAMPLES}]")
     if args.csv is not None:
         check_output(args.csv, "--csv", folder=False)
-    rows = evaluate_policy(args.model, _scenarios(args.scenarios, args.n), args.samples)
+    from training.compare import plan_scenarios
+
+    pairs = _scenarios(args.scenarios, args.n)
+    plan_scenarios(pairs)  # a planner error names the file before the policy loads
+    rows = evaluate_policy(args.model, [s for s, _ in pairs], args.samples)
     print(_format(rows))
     if args.csv is not None:
         from training.report import COLUMNS, write_rows

@@ -157,6 +157,8 @@ class MethodSummary:
         Mean and 95 % t-interval half-width per numeric column (NaN half-width for ``n < 2``).
     collision_free_rate : float
         Share of collision-free rows, in [0, 1].
+    inside_bounds_rate : float
+        Share of rows whose curve stays inside the airspace, in [0, 1].
     """
 
     method: str
@@ -164,6 +166,7 @@ class MethodSummary:
     mean: dict[str, float]
     half_width: dict[str, float]
     collision_free_rate: float
+    inside_bounds_rate: float
 
 
 def _mean_ci(values: Sequence[float]) -> tuple[float, float]:
@@ -192,7 +195,8 @@ def summarize(rows: Iterable[Mapping[str, object]], methods: Sequence[str]) -> l
         for col in numeric:
             mean[col], half[col] = _mean_ci([float(r[col]) for r in group])  # type: ignore[arg-type]
         rate = float(np.mean([bool(r["collision_free"]) for r in group]))
-        out.append(MethodSummary(method, len(group), mean, half, rate))
+        inside = float(np.mean([bool(r["inside_bounds"]) for r in group]))
+        out.append(MethodSummary(method, len(group), mean, half, rate, inside))
     return out
 
 
@@ -204,9 +208,14 @@ def _fmt(mean: float, half: float, decimals: int) -> str:
     return f"{mean:.{decimals}f} ± {half:.{decimals}f}"
 
 
+def _cell(value: object) -> str:
+    # A scenario name may hold '|' or a line break, which would end the cell or the row.
+    return " ".join(str(value).replace("|", "\\|").split())
+
+
 def _table(header: Sequence[str], body: Sequence[Sequence[str]]) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(r) + " |" for r in body]
+    lines += ["| " + " | ".join(_cell(c) for c in r) + " |" for r in body]
     return lines
 
 
@@ -234,11 +243,11 @@ def format_markdown(
         "",
         f"{len(scenarios)} scenarios x {seeds} seed(s). Mean over scenarios and seeds with a "
         "95 % Student-t interval; collision-free: share of runs whose curve keeps the buffer "
-        "from every obstacle (exact dense check)"
+        "from every obstacle (exact dense check); inside: share that stays inside the airspace"
         + ("; change: difference of the mean from chord's, %." if chord else "."),
         "",
     ]
-    header = ["Method", "n"] + [h for _, h, _ in _TABLE] + ["Collision-free"]
+    header = ["Method", "n"] + [h for _, h, _ in _TABLE] + ["Collision-free", "Inside"]
     if chord:
         header += [f"Δ {label} vs chord" for _, label in _CHANGE]
     body = []
@@ -246,6 +255,7 @@ def format_markdown(
         r = [s.method, str(s.n)]
         r += [_fmt(s.mean[c], s.half_width[c], d) for c, _, d in _TABLE]
         r.append(f"{100 * s.collision_free_rate:.0f} %")
+        r.append(f"{100 * s.inside_bounds_rate:.0f} %")
         if chord:
             for c, _ in _CHANGE:
                 ref = chord.mean[c]

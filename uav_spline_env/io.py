@@ -89,6 +89,10 @@ def _type_name(value: Any) -> str:
     return names.get(type(value), type(value).__name__)
 
 
+#: Largest coordinate, size or buffer a scenario file may give, m (10,000 km).
+MAX_MAGNITUDE_M = 1e7
+
+
 class _Checker:
     """Builds ``{source}: {field}: {problem}`` errors and checks leaf values."""
 
@@ -107,6 +111,9 @@ class _Checker:
             x = math.inf
         if not math.isfinite(x):
             raise self.error(field, f"{what}, got {_show(value)}")
+        if abs(x) > MAX_MAGNITUDE_M:
+            # Metres past any airspace; squared distances of such numbers overflow.
+            raise self.error(field, f"must be within +-{MAX_MAGNITUDE_M:g} m, got {_show(value)}")
         return x
 
     def vector(self, value: Any, field: str, n: int) -> tuple[float, ...]:

@@ -12,7 +12,9 @@ from agents.learned import (
     PPOSolver,
     load_policy,
 )
+from agents.refine import RefineConfig
 from agents.registry import SolverUnavailable, make_solver
+from uav_spline_env.io import scenario_from_dict
 from uav_spline_env.problem import Problem
 from uav_spline_env.scenarios import bank
 
@@ -160,3 +162,19 @@ def test_policy_fingerprint_follows_its_files(tmp_path):
     same, other = PPOSolver(model_dir=str(a)), PPOSolver(model_dir=str(b))
     assert same.fingerprint == PPOSolver().fingerprint
     assert other.fingerprint != same.fingerprint and repr(other) != repr(same)
+
+
+def test_refined_placement_never_keeps_a_cusp_as_safe():
+    # An unseen layout where ppo+refine's lowest-J curve stopped and reversed between J's
+    # samples (4e16 1/m, collision-free, J 4.2): the dense check must refuse it.
+    scenario = scenario_from_dict({
+        "name": "obstacle-outside", "bounds": [[0, 500], [0, 500], [0, 100]],
+        "start": [10, 250, 50], "goal": [490, 250, 50],
+        "obstacles": [
+            {"type": "cylinder", "center": [250, 250], "radius": 60, "z": [-100, 500]},
+            {"type": "box", "min": [-100, 400, -10], "max": [600, 700, 200]},
+        ],
+    })
+    sol = make_solver("ppo+refine").solve(Problem.from_scenario(scenario), seed=0)
+    assert sol.evaluation.metrics.collision_free
+    assert sol.evaluation.metrics.max_curvature_per_m <= RefineConfig().max_curvature_per_m

@@ -101,6 +101,7 @@ def test_scenario_suite_files_round_trip(tmp_path, capsys):
     assert [f.stem for f in files] == [f"paper-like-0{i}" for i in range(1, 6)]
     assert load_scenario(files[0]) == paper_like(1)
     assert main(["scenario", "--suite", "nope", "--out", str(tmp_path)]) == 2
+    assert main(["scenario", "--suite", "paper5", "--out", "/proc/nope"]) == 2
 
 
 def test_negative_seed_is_an_argparse_error(scenario_file, tmp_path, capsys):

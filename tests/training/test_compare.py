@@ -93,6 +93,17 @@ def test_compare_writes_rows_and_solutions_then_resumes(scenario_dir, tmp_path, 
     assert main(["compare", "--scenarios", str(scenario_dir), "--methods", CHEAP, "--out",
                  str(out), "--workers", "1"]) == 0
     assert done == ["chord"] and len(_csv(out / "results.csv")) == 2
+    # And one that parses but says other than its curve does (a hand-edited J or curve).
+    for edit in (lambda d: d["cost"].update(total=-1.0),
+                 lambda d: d["control_points"][3].__setitem__(2, 0.0)):
+        done.clear()
+        data = json.loads(path.read_text())
+        edit(data)
+        path.write_text(json.dumps(data))
+        assert _compare(scenario_dir, out) == 0
+        assert done == ["chord"]
+    assert float(next(r for r in _csv(out / "results.csv")
+                      if r["method"] == "chord")["cost_total"]) > 0
 
     # Outputs are readable like any file the user writes (not mkstemp's 0600).
     for name in ("results.csv", "results.md", "solutions/wall-gap__chord__seed0.json"):

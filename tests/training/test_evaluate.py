@@ -70,9 +70,18 @@ def test_evaluate_names_its_rows_as_compare_does_and_refuses_typos(tmp_path, cap
                  str(csv_path)]) == 0
     assert "ppo-greedy" in csv_path.read_text()  # the mean action, as compare calls it
     capsys.readouterr()
+    enclosed = tmp_path / "enclosed.json"
+    walls = [([360, 360, -10], [370, 440, 110]), ([430, 360, -10], [440, 440, 110]),
+             ([360, 360, -10], [440, 370, 110]), ([360, 430, -10], [440, 440, 110])]
+    enclosed.write_text(json.dumps({
+        "bounds": [[0, 500], [0, 500], [0, 100]], "start": [20, 20, 50], "goal": [400, 400, 50],
+        "obstacles": [{"type": "box", "min": lo, "max": hi} for lo, hi in walls]}))
     for args, needle in (
         (["--scenarios", "tset"], "is not a split (train, test), a suite"),
         (["--model", str(tmp_path / "nothere")], "does not exist"),
+        (["--samples", "5000"], "--samples in [1, 4096]"),
+        (["--csv", "/proc/rows.csv"], "--csv: cannot create /proc/rows.csv"),
+        (["--scenarios", str(enclosed)], f"{enclosed}: enclosed: no collision-free path"),
     ):
         full = ["evaluate", "--model", str(DEFAULT_POLICY_DIR), *args]
         assert main(full) == 2

@@ -129,24 +129,26 @@ def test_summary_means_intervals_and_rates():
 
 def test_markdown_without_chord_has_no_change_columns():
     rows = [_row("ga", "a", 0, length_m=100.0, cost_total=2.0),
-            _row("ga", "a", 1, length_m=110.0, cost_total=4.0, collision_free=False),
-            _row("random", "b", 0, length_m=120.0, cost_total=1.25)]
-    text = format_markdown(rows, ["ga", "random", "ppo"], ["a", "b"], 2)
+            _row("ga", "a", 1, length_m=110.0, cost_total=4.0, collision_free=False,
+                 inside_bounds=False),
+            _row("random", "b|c\nd", 0, length_m=120.0, cost_total=1.25)]
+    text = format_markdown(rows, ["ga", "random", "ppo"], ["a", "b|c\nd"], 2)
     assert text.endswith("\n") and "Δ" not in text and "vs chord" not in text
-    assert "2 scenarios x 2 seed(s)" in text and "(exact dense check)." in text
+    assert "2 scenarios x 2 seed(s)" in text and "inside the airspace." in text
     lines = text.splitlines()
     header = next(s for s in lines if s.startswith("| Method |"))
     assert header.split(" | ")[2:7] == ["Path length (m)", "Max curvature (1/m)",
                                         "Compute time (s)", "Straightness ratio", "J"]
     half = stats.t.ppf(0.975, 1) * np.std([100.0, 110.0], ddof=1) / math.sqrt(2)
     ga = next(s for s in lines if s.startswith("| ga |"))
-    assert ga.startswith(f"| ga | 2 | 105.0 ± {half:.1f} |") and ga.endswith("| 50 % |")
+    assert ga.startswith(f"| ga | 2 | 105.0 ± {half:.1f} |") and ga.endswith("| 50 % | 50 % |")
     assert "| random | 1 | 120.0 |" in text  # one row: no interval
     assert not any(s.startswith("| ppo |") for s in lines)
     # Per-scenario J: mean over seeds, '*' for a collision, '-' for a missing cell, and no
     # column for a method without rows.
     assert "| Scenario | ga | random |" in text
-    assert "| a | 3.000* | - |" in text and "| b | - | 1.250 |" in text
+    # A "|" or a line break in a scenario name stays inside its cell.
+    assert "| a | 3.000* | - |" in text and "| b\\|c d | - | 1.250 |" in text
 
 
 def test_markdown_change_is_against_chords_mean():

@@ -138,6 +138,11 @@ def test_short_run_resumes_from_its_final_model(tmp_path: Path, caplog, capsys):
     assert "learning_rate, n_epochs" in caplog.text
     model = PPO.load(out / "model.zip")
     assert model.num_timesteps == 256 and model.n_epochs == 1
+    # A checkpoint evaluates with the run's config and the statistics saved with it.
+    capsys.readouterr()
+    assert main(["evaluate", "--model", str(out / "checkpoints" / "model_128_steps.zip"),
+                 "--n", "1"]) == 0
+    assert "1 scenarios: median J/chord" in capsys.readouterr().out
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["hyperparams"]["n_epochs"] == 1 and cfg["hyperparams"]["learning_rate"] == 3e-4
     # Another env or algorithm is refused by name, before anything is built.

@@ -314,6 +314,14 @@ def test_huge_integer_refused(tmp_path: Path) -> None:
     refused(tmp_path, edited(buffer=10**400), ": buffer: must be a number >= 0")
 
 
+def test_astronomic_numbers_refused(tmp_path: Path) -> None:
+    # Finite, but their squared distances overflow: refused up front, in one line.
+    refused(tmp_path, edited(bounds=[[0, 1e300], [0, 2000], [0, 500]]),
+            ": bounds[0]: must be within +-1e+07 m, got 1e+300")
+    obstacle = {"type": "cylinder", "center": [300, 900], "radius": 1e12, "z": [0, 10]}
+    refused(tmp_path, with_obstacle(1, obstacle), "obstacles[1].radius: must be within")
+
+
 @pytest.mark.parametrize(
     ("bounds", "field"),
     [

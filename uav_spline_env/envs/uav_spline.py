@@ -153,13 +153,15 @@ def render_frame(problem: Problem, spline: Spline, title: str) -> np.ndarray:
 def check_action(action: Any, shape: tuple[int, ...], name: str = "action") -> np.ndarray:
     """The action as float64 of ``shape``, clipped to [-1, 1]; NaN / inf raise ``ValueError``.
 
-    ``name`` is what the message calls it (``"actions"`` for a batch, ``shape (N, A)``).
+    Any other shape raises ``ValueError`` (a transposed batch of the same size would send
+    actions to the wrong envs), except a batch of one, ``(1, *shape)``, as a policy returns
+    it. ``name`` is what the message calls it (``"actions"`` for a batch, ``shape (N, A)``).
     """
     a = np.asarray(action, dtype=np.float64)
     if a.shape != shape:
-        if a.size != math.prod(shape):
+        if a.shape != (1, *shape):
             raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
-        a = a.reshape(shape)
+        a = a[0]
     # A finite sum means every entry is finite (the cheap test); otherwise look closer, since
     # huge finite entries can also overflow the sum.
     if not math.isfinite(a.sum()):

@@ -278,6 +278,14 @@ def _sb3_adapter_class() -> type:
         return _ADAPTER
     from stable_baselines3.common.vec_env import VecEnv
 
+    def _row(infos: dict, i: int) -> dict:
+        """Env ``i``'s info from the vector env's batched ``infos``, as SB3 lists them."""
+        return {
+            "J": float(infos["J"][i]),
+            "J0": float(infos["J0"][i]),
+            "terms": {t: float(v[i]) for t, v in infos["terms"].items()},
+        }
+
     class _Adapter(VecEnv):
         def __init__(self, venv: UavSplineVectorEnv) -> None:
             self.venv = venv
@@ -286,8 +294,15 @@ def _sb3_adapter_class() -> type:
 
         def reset(self) -> np.ndarray:
             seed = self._seeds[0]
-            obs, _ = self.venv.reset(seed=seed)
-            self._seeds = [None] * self.num_envs
+            # set_options gives each env its own dict; the native env takes one for all.
+            given = [o for o in self._options if o]
+            if any(o != given[0] for o in given):
+                raise ValueError("the native vector env resets every env with the same "
+                                 "options; set_options() gave different ones")
+            obs, infos = self.venv.reset(seed=seed, options=given[0] if given else None)
+            self.reset_infos = [_row(infos, i) for i in range(self.num_envs)]
+            self._reset_seeds()
+            self._reset_options()
             return obs
 
         def step_async(self, actions: np.ndarray) -> None:
@@ -299,12 +314,7 @@ def _sb3_adapter_class() -> type:
             out = []
             for i in range(self.num_envs):
                 # SB3 reports an ended episode's last step (DummyVecEnv's convention).
-                src = infos["final_info"] if dones[i] else infos
-                d = {
-                    "J": float(src["J"][i]),
-                    "J0": float(src["J0"][i]),
-                    "terms": {t: float(v[i]) for t, v in src["terms"].items()},
-                }
+                d = _row(infos["final_info"] if dones[i] else infos, i)
                 if dones[i]:
                     d["terminal_observation"] = infos["final_obs"][i]
                     d["TimeLimit.truncated"] = bool(trunc[i] and not term[i])

@@ -110,6 +110,28 @@ def test_vector_env_nan_action_names_index() -> None:
         venv.step(a)
 
 
+def test_vector_env_refuses_a_batch_of_another_shape() -> None:
+    venv = UavSplineVectorEnv(4, **SMALL)
+    venv.reset(seed=0)
+    # The same number of entries, transposed or flat: rows would go to the wrong envs.
+    for shape in [(10, 4), (40,)]:
+        with pytest.raises(ValueError, match=r"shape \(4, 10\)"):
+            venv.step(np.zeros(shape))
+
+
+def test_sb3_adapter_passes_reset_options_and_infos() -> None:
+    venv = to_sb3(UavSplineVectorEnv(2, bank_size=4))
+    venv.set_options({"index": 3})
+    venv.reset()
+    assert venv.venv.entry.name == venv.venv.source[3].name
+    assert all(i["J"] == i["J0"] > 0 and "obstacle" in i["terms"] for i in venv.reset_infos)
+    venv.reset()  # options are used once, as SB3's own vec envs do
+    venv.set_options([{"index": 0}, {"index": 1}])
+    with pytest.raises(ValueError, match="same options"):
+        venv.reset()
+    venv.close()
+
+
 def test_sb3_adapter_ppo_smoke() -> None:
     from stable_baselines3 import PPO
 
