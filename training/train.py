@@ -193,6 +193,8 @@ def parse_hyperparams(hp: dict[str, Any], where: str) -> dict[str, Any]:
                 hp[key] = parse(hp[key])
             except (SyntaxError, ValueError, TypeError) as exc:
                 raise InputError(f"{where}.{key}: cannot parse {hp[key]!r} ({exc})") from None
+    if isinstance(hp.get("train_freq"), list):
+        hp["train_freq"] = tuple(hp["train_freq"])  # [1, "episode"]: SB3 takes a tuple
     for key in ("normalize", "policy_kwargs", "env_kwargs", "replay_buffer_kwargs"):
         allowed = (dict, bool) if key == "normalize" else (dict,)
         if key in hp and not isinstance(hp[key], allowed):

@@ -48,9 +48,11 @@ def test_rl_zoo3_values_are_parsed_as_rl_zoo3_does():
             "policy_kwargs": "dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU, "
                              "optimizer_class=th.optim.Adam, log_std_init=-1.0)",
             "normalize": "dict(norm_obs=True, norm_reward=False, gamma=0.9)",
+            "train_freq": [1, "episode"],
         },
         "f.yml: Id",
     )
+    assert hp["train_freq"] == (1, "episode")
     assert isinstance(hp["learning_rate"], LinearSchedule)
     assert hp["learning_rate"](1.0) == pytest.approx(3e-4) and hp["learning_rate"](0.0) == 0.0
     assert hp["clip_range"] == 0.2 and hp["ent_coef"] == "auto_0.1"
