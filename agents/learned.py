@@ -64,6 +64,7 @@ from uav_spline_env.problem import Problem
 from uav_spline_env.solution import Solution
 
 __all__ = [
+    "CHECKPOINT_NAME",
     "DEFAULT_POLICY_DIR",
     "DEFAULT_SAMPLES",
     "DEFAULT_REFINE_POLICY_DIR",
@@ -81,6 +82,9 @@ __all__ = [
 #: The policies shipped with the project: knot placement, and closed-loop knot refinement.
 DEFAULT_POLICY_DIR = Path(__file__).resolve().parent / "policies" / "ppo_place"
 DEFAULT_REFINE_POLICY_DIR = Path(__file__).resolve().parent / "policies" / "ppo_refine_env"
+
+#: File name of a training run's checkpoint, ``DIR/checkpoints/model_<steps>_steps.zip``.
+CHECKPOINT_NAME = re.compile(r"model_(\d+)_steps\.zip")
 
 #: Knot vectors ``ppo`` takes from the policy's distribution (the mean action included).
 DEFAULT_SAMPLES = 48
@@ -273,7 +277,7 @@ def _load_policy(path: Path) -> KnotPolicy:
     if not zip_path.exists():
         raise SolverUnavailable(f"no trained policy at {zip_path}")
     cfg_path, stats = folder / "config.json", folder / "vecnormalize.pkl"
-    checkpoint = re.fullmatch(r"model_(\d+)_steps\.zip", zip_path.name)
+    checkpoint = CHECKPOINT_NAME.fullmatch(zip_path.name)
     if checkpoint and folder.name == "checkpoints":
         # A run's checkpoint: the run's config, the statistics saved with that checkpoint.
         cfg_path = folder.parent / "config.json"

@@ -14,8 +14,8 @@ control points stay pinned to start and goal. The refinement concentrates on the
    too weak to keep a curve that starts in a corner of the airspace from grazing out of it.)
 
 If the result is still not *safe* — collision-free (clearance >= buffer), inside the
-airspace and without a cusp (curvature at most ``max_curvature_per_m`` everywhere), by the
-exact dense check of :func:`uav_spline_env.evaluation.evaluate` — the obstacle
+airspace and without a cusp (curvature at most ``cusp_factor`` x ``kappa_max`` everywhere),
+by the exact dense check of :func:`uav_spline_env.evaluation.evaluate` — the obstacle
 weight (which also weighs the airspace penalty) is multiplied by ``obstacle_boost`` and both
 passes are repeated from the last result, at most ``max_retries`` times. The raised weight is
 only a tool: every candidate is scored with the problem's *original* cost configuration, and
@@ -86,11 +86,11 @@ class RefineConfig:
     max_retries : int
         Retries with a raised obstacle weight while the exact clearance is violated
         (default 3).
-    max_curvature_per_m : float
-        Tightest turn a safe curve may make anywhere, 1/m (default 1: a 1 m radius, 20 times
-        the default ``kappa_max``). A curve that stops and turns between J's samples (a cusp,
-        a hook at an end) passes J's curvature and dynamics terms almost unseen; the dense
-        check sees it, and such a curve is not safe.
+    cusp_factor : float
+        A safe curve turns no tighter than ``cusp_factor`` times the UAV's ``kappa_max``
+        anywhere (default 20: a 1 m radius for the default 20 m). A curve that stops and turns
+        between J's samples (a cusp, a hook at an end) passes J's curvature and dynamics terms
+        almost unseen; the dense check sees it, and such a curve is not safe.
     """
 
     local_iter: int = 60
@@ -99,7 +99,7 @@ class RefineConfig:
     step_m: float = 10.0
     obstacle_boost: float = 4.0
     max_retries: int = 3
-    max_curvature_per_m: float = 1.0
+    cusp_factor: float = 20.0
 
 
 @dataclass(frozen=True)
@@ -116,7 +116,7 @@ class RefineResult:
         J of the input spline.
     safe : bool
         ``spline`` is collision-free, inside the airspace and without a cusp (exact dense
-        check, :func:`uav_spline_env.evaluation.evaluate`; ``RefineConfig.max_curvature_per_m``).
+        check, :func:`uav_spline_env.evaluation.evaluate`; ``RefineConfig.cusp_factor``).
     evaluations : int
         J (and gradient) evaluations, all passes and retries.
     retries : int
@@ -268,10 +268,12 @@ def refine(problem: Problem, spline: Spline, config: RefineConfig | None = None)
         J = float(problem.cost(knots, c).total[0])
         return J if np.isfinite(J) else float("inf")
 
+    cusp_curvature = cfg.cusp_factor * problem.cost_config.limits.kappa_max_per_m
+
     def exact_safe(c: np.ndarray) -> bool:
         m = evaluate(problem, Spline(knots, c, spline.degree)).metrics
         return bool(m.collision_free and m.inside_bounds
-                    and m.max_curvature_per_m <= cfg.max_curvature_per_m)
+                    and m.max_curvature_per_m <= cusp_curvature)
 
     J0 = original_cost(c0)
     candidates = [(J0, exact_safe(c0), c0, weights.obstacle)]

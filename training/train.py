@@ -20,7 +20,6 @@ import functools
 import json
 import logging
 import platform
-import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,7 +57,6 @@ _UNSUPPORTED_KEYS = ("env_wrapper", "frame_stack", "callback", "vec_env_wrapper"
 _SOURCE_KEYS = ("policy_kwargs", "replay_buffer_kwargs", "normalize")
 _SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
 
-_CHECKPOINT = re.compile(r"model_(\d+)_steps\.zip$")
 
 
 @dataclass(frozen=True)
@@ -267,9 +265,11 @@ def _check_constructor_keys(algo_cls, hp: dict[str, Any], path: Path | None) -> 
 
 def latest_checkpoint(out: Path) -> tuple[Path, Path, int] | None:
     """Newest checkpoint in ``out/checkpoints``: ``(model.zip, vecnormalize.pkl, steps)``."""
+    from agents.learned import CHECKPOINT_NAME
+
     best = None
     for f in (out / "checkpoints").glob("model_*_steps.zip"):
-        m = _CHECKPOINT.search(f.name)
+        m = CHECKPOINT_NAME.fullmatch(f.name)
         if m and (best is None or int(m.group(1)) > best[2]):
             stats = f.with_name(f"model_vecnormalize_{m.group(1)}_steps.pkl")
             if stats.exists():
@@ -337,11 +337,16 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
             raise InputError(f"{flag}: {out} was trained with {flag} {recorded[key]}; "
                              "resume it with that")
     hp_path = cfg.hyperparams or HYPERPARAMS_DIR / f"{cfg.algo}.yml"
-    raw = _read_entry(hp_path, cfg.env_id)
-    hp = parse_hyperparams(raw, f"{hp_path}: {cfg.env_id}")
-    if recorded is not None:
-        raw, hp = _resumed_hyperparams(out, recorded, raw, hp, hp_path)
+    hp_file = str(hp_path)
+    before = recorded.get("hyperparams") if recorded is not None else None
+    if isinstance(before, dict):
+        # The model keeps its saved hyperparameters; its envs and statistics must match them.
+        raw, hp = _resumed_hyperparams(out, before, hp_path, cfg.env_id)
+        hp_file = str(recorded.get("hyperparams_file", hp_file))
         hp_path = out / "config.json"
+    else:
+        raw = _read_entry(hp_path, cfg.env_id)
+        hp = parse_hyperparams(raw, f"{hp_path}: {cfg.env_id}")
     _check_constructor_keys(algo_cls, hp, hp_path)
     record = _recordable(raw, hp)
     # Small MLPs: one thread is fastest and leaves the other cores to the env workers.
@@ -367,8 +372,10 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
                          "continue it, or choose another folder")
     norm = hp.get("normalize", False)
     norm_kwargs = dict(norm) if isinstance(norm, dict) else {"norm_obs": norm, "norm_reward": norm}
-    # As rl-zoo3: a gamma among the VecNormalize kwargs is the return normaliser's own.
-    gamma = float(norm_kwargs.pop("gamma", hp.get("gamma", 0.99)))
+    # As rl-zoo3: the return normaliser discounts with the algorithm's gamma; a gamma among
+    # the VecNormalize kwargs counts only when the algorithm sets none.
+    norm_gamma = norm_kwargs.pop("gamma", 0.99)
+    gamma = float(hp.get("gamma", norm_gamma))
 
     venv = _make_envs(cfg, hp, "train", cfg.n_envs, cfg.seed)
     eval_env = _make_envs(cfg, hp, "test", 1, cfg.seed + 10_000)
@@ -424,10 +431,10 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         if _final_steps(out) != done:
             # A checkpoint at or past the target, newer than the final model: it becomes it.
             _save_final(model, venv, out)
-            _write_config(out, cfg, record, resumed_at=done, num_timesteps=done)
+            _write_config(out, cfg, record, hp_file, resumed_at=done, num_timesteps=done)
         return out / "model.zip"
     out.mkdir(parents=True, exist_ok=True)
-    _write_config(out, cfg, record, resumed_at=done if previous else None)
+    _write_config(out, cfg, record, hp_file, resumed_at=done if previous else None)
 
     off_policy = hasattr(model, "replay_buffer")
     every = max(cfg.checkpoint_freq // cfg.n_envs, 1)
@@ -489,6 +496,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         out,
         cfg,
         record,
+        hp_file,
         resumed_at=done if previous else None,
         wall_time_s=wall,
         steps_per_s=(model.num_timesteps - done) / max(wall, 1e-9),
@@ -529,28 +537,34 @@ def _save_final(model, venv, out: Path) -> None:
 
 
 def _resumed_hyperparams(
-    out: Path, recorded: dict[str, Any], raw: dict[str, Any], hp: dict[str, Any], hp_path: Path
+    out: Path, before: dict[str, Any], hp_path: Path, env_id: str
 ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The hyperparameters a resumed run continues with, as written and parsed: those it
-    recorded (the model keeps its saved ones, and its envs and statistics must match them),
-    with a warning when the YAML file now says otherwise."""
-    before = recorded.get("hyperparams")
-    if not isinstance(before, dict):
-        return raw, hp  # a run from before config.json recorded them
+    """The hyperparameters a resumed run continues with, as recorded and parsed: those in its
+    ``config.json`` (``before``), with a warning when ``hp_path`` now says otherwise (a file
+    that is gone or unreadable is not needed)."""
     ignore = {"n_envs", "n_timesteps"}
-    now = _recordable(raw, hp)
-    changed = sorted(k for k in set(before) | set(now)
-                     if k not in ignore and before.get(k) != now.get(k))
+    entry = {k: v for k, v in before.items() if k not in ignore}
+    hp = parse_hyperparams(entry, f"{out / 'config.json'}: hyperparams")
+    try:
+        raw_now = _read_entry(hp_path, env_id)
+        now = _recordable(raw_now, parse_hyperparams(raw_now, f"{hp_path}: {env_id}"))
+    except InputError as exc:
+        logger.info("resuming with the recorded hyperparameters (%s)", exc)
+        return entry, hp
+    changed = sorted(k for k in set(entry) | set(now)
+                     if k not in ignore and entry.get(k) != now.get(k))
     if changed:
         logger.warning("%s now differs from the run in %s in %s; the resumed run keeps what it "
                        "was trained with", hp_path, out, ", ".join(changed))
-    entry = {k: v for k, v in before.items() if k not in ignore}
-    return entry, parse_hyperparams(entry, f"{out / 'config.json'}: hyperparams")
+    return entry, hp
 
 
-def _write_config(out: Path, cfg: TrainConfig, record: dict[str, Any], **extra: Any) -> None:
+def _write_config(
+    out: Path, cfg: TrainConfig, record: dict[str, Any], hp_file: str, **extra: Any
+) -> None:
     """``config.json``: the CLI arguments, the hyperparameters as run (``record``, from
-    :func:`_recordable`) and the versions, plus ``extra`` (step counts, wall time)."""
+    :func:`_recordable`, first read from ``hp_file``) and the versions, plus ``extra`` (step
+    counts, wall time)."""
     from importlib.metadata import PackageNotFoundError, version
 
     import gymnasium
@@ -574,7 +588,7 @@ def _write_config(out: Path, cfg: TrainConfig, record: dict[str, Any], **extra: 
         "checkpoint_freq": cfg.checkpoint_freq,
         "eval_episodes": cfg.eval_episodes,
         "progress_bar": cfg.progress_bar,
-        "hyperparams_file": str(cfg.hyperparams or HYPERPARAMS_DIR / f"{cfg.algo}.yml"),
+        "hyperparams_file": hp_file,
         # As run: the CLI's --n-envs and --timesteps take the place of rl-zoo3's keys.
         "hyperparams": {**record, "n_envs": cfg.n_envs, "n_timesteps": cfg.timesteps},
         "versions": {

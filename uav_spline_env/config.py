@@ -149,7 +149,8 @@ class SplineConfig:
     parameterization : str
         Waypoint parameters: ``"chord"`` (default), ``"centripetal"`` or ``"uniform"``.
     min_gap_fraction : float
-        Knot repair keeps every knot span >= this fraction of the uniform span (default 0.1).
+        Knot repair keeps every knot span >= this fraction of the uniform span, in (0, 1]
+        (default 0.1).
     """
 
     degree: int = 3
@@ -165,6 +166,9 @@ class SplineConfig:
                 f"n_control must be an integer >= degree + 1 = {self.degree + 1}, "
                 f"got {self.n_control!r}"
             )
+        # Zero would let repaired knots coincide past the degree (a broken curve).
+        if not 0.0 < self.min_gap_fraction <= 1.0:
+            raise ValueError(f"min_gap_fraction must be in (0, 1], got {self.min_gap_fraction!r}")
 
 
 #: Mission presets after the paper's section 2.4.

@@ -44,7 +44,6 @@ import numpy as np
 from numba import njit
 
 from uav_spline_env.bspline import Spline, basis_matrices, batch_shapes, evaluate_batch
-from uav_spline_env.world import nearest_wall
 
 if TYPE_CHECKING:
     from uav_spline_env.problem import Problem
@@ -78,9 +77,7 @@ class CostResult:
         or beyond), ``bounds`` (P, S) m (distance to the airspace's walls, negative outside),
         ``speed`` (P, S) m/s and ``acceleration`` (P, S) m/s^2 (flown at cruise speed over
         the curve's length, as the dynamics term has them), ``residual`` (P, W) m (waypoint
-        distance to the curve at its parameter). A polyline's ``kappa``, ``speed`` and
-        ``acceleration`` are at its vertices, ``points``, ``clearance`` and ``bounds`` along
-        its segments.
+        distance to the curve at its parameter). Cubic splines only.
     """
 
     total: np.ndarray
@@ -181,7 +178,7 @@ def _terms_from_samples(
     extra = None
     if samples:
         extra = {
-            "points": points_o,
+            "points": points,
             "kappa": kappa,
             "clearance": clearance,
             "bounds": bounds,
@@ -355,6 +352,7 @@ def cost_and_gradient(
     c = np.asarray(control_points, dtype=float)
     X, V, A, Xw = B0 @ c, B1 @ c, B2 @ c, Bw @ c
     d, grad_d = problem.band.distance_and_gradient(X)
+    gap, wall = problem.scenario.nearest_wall(X)
     gX, gV, gA = np.zeros_like(X), np.zeros_like(V), np.zeros_like(A)
     # (curvature, dynamics, obstacle, L); weights, limits and scales in the order the kernel
     # reads them.
@@ -366,7 +364,8 @@ def cost_and_gradient(
         problem.sample_weights,
         d,
         grad_d,
-        problem.scenario.bounds_array,
+        gap,
+        wall,
         (w.curvature, w.dynamics, w.obstacle, w.length),
         (lim.v_cruise_mps, lim.v_max_mps, lim.v_min_mps, lim.a_max_mps2, lim.kappa_max_per_m),
         (
@@ -400,10 +399,12 @@ def cost_and_gradient(
 
 
 @njit(cache=True, error_model="numpy")
-def _sample_terms_and_gradient(X, V, A, ws, d, grad_d, bounds, wt, lim, k, sums, gX, gV, gA):
+def _sample_terms_and_gradient(X, V, A, ws, d, grad_d, gap, wall, wt, lim, k, sums, gX, gV,
+                               gA):
     """Curvature, dynamics and obstacle terms of one spline and their gradients with respect
     to the samples ``X``, ``V = C'``, ``A = C''`` (added into ``gX``, ``gV``, ``gA``).
 
+    ``gap``, ``wall``: :meth:`~uav_spline_env.world.Scenario.nearest_wall` of ``X``.
     ``wt`` = (w_curvature, w_dynamics, w_obstacle, w_length); ``lim`` = (v_cruise, v_max, v_min,
     a_max, kappa_max); ``k`` = (margin, buffer, airspace scale, raw length, curvature
     normaliser). ``sums`` receives (curvature, dynamics, obstacle, L). The formulas are those
@@ -452,7 +453,7 @@ def _sample_terms_and_gradient(X, V, A, ws, d, grad_d, bounds, wt, lim, k, sums,
         gl += e * (dvel * (-vel / L) + 2.0 * r2 * (-2.0 * acc / L) / amax)
         # obstacle band and airspace
         x = max(b + m - d[s], 0.0) / m
-        db, jmin = nearest_wall(X[s], bounds)
+        db, jmin = gap[s], wall[s]
         y = max(-db, 0.0) / air
         pen = x * x * (1.0 + x * x) + y * y * (1.0 + y * y)
         obstacle += pen * ds / m

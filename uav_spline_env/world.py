@@ -27,7 +27,6 @@ __all__ = [
     "Obstacle",
     "ObstacleField",
     "Scenario",
-    "nearest_wall",
 ]
 
 #: Most cells a side of a :class:`ClearanceBand` grid (bounds the memory of far-flung obstacles).
@@ -138,10 +137,19 @@ class Scenario:
         to the boundary inside, minus the largest per-axis excess outside (not the Euclidean
         distance to the box there).
         """
+        return self.nearest_wall(points)[0]
+
+    def nearest_wall(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`bounds_distance` and which wall it is to, ``(...,)`` each.
+
+        Walls 0, 1, 2 are the lower x, y, z bounds (the gap grows with that coordinate),
+        3, 4, 5 the upper ones (it shrinks): what the cost's gradient needs.
+        """
         flat, shape = _flat_points(points)
         out = np.empty(len(flat))
-        _bounds_distance(flat, self._bounds, out)
-        return out.reshape(shape)
+        wall = np.empty(len(flat), dtype=np.intp)
+        _bounds_distance(flat, self._bounds, out, wall)
+        return out.reshape(shape), wall.reshape(shape)
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
@@ -398,25 +406,15 @@ def _flat_points(points: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
 
 
 @njit(cache=True)
-def nearest_wall(x, bounds):
-    """Gap from point ``x`` (3,) to the nearest airspace wall, m, and that wall's index.
-
-    Walls 0-2 are the lower x, y, z bounds (the gap grows with the coordinate), 3-5 the upper
-    ones (it shrinks); the gap is negative outside (:meth:`Scenario.bounds_distance`). Compiled,
-    shared by the cost's kernels.
-    """
-    jmin, d = 0, x[0] - bounds[0, 0]
-    for j in range(1, 6):
-        g = x[j] - bounds[j, 0] if j < 3 else bounds[j - 3, 1] - x[j - 3]
-        if g < d:
-            jmin, d = j, g
-    return d, jmin
-
-
-@njit(cache=True)
-def _bounds_distance(points, bounds, out):
+def _bounds_distance(points, bounds, out, wall):
+    # Walls 0-2: the lower x, y, z bounds; 3-5 the upper ones.
     for i in range(points.shape[0]):
-        out[i] = nearest_wall(points[i], bounds)[0]
+        jmin, d = 0, points[i, 0] - bounds[0, 0]
+        for j in range(1, 6):
+            g = points[i, j] - bounds[j, 0] if j < 3 else bounds[j - 3, 1] - points[i, j - 3]
+            if g < d:
+                jmin, d = j, g
+        out[i], wall[i] = d, jmin
 
 
 # The band's per-point work is a short loop over a cell's few candidates: compiled, because in

@@ -14,6 +14,7 @@ from agents.learned import (
 )
 from agents.refine import RefineConfig
 from agents.registry import SolverUnavailable, make_solver
+from uav_spline_env.config import CostConfig
 from uav_spline_env.io import scenario_from_dict
 from uav_spline_env.problem import Problem
 from uav_spline_env.scenarios import bank
@@ -177,4 +178,5 @@ def test_refined_placement_never_keeps_a_cusp_as_safe():
     })
     sol = make_solver("ppo+refine").solve(Problem.from_scenario(scenario), seed=0)
     assert sol.evaluation.metrics.collision_free
-    assert sol.evaluation.metrics.max_curvature_per_m <= RefineConfig().max_curvature_per_m
+    kappa_max = CostConfig().limits.kappa_max_per_m
+    assert sol.evaluation.metrics.max_curvature_per_m <= RefineConfig().cusp_factor * kappa_max

@@ -119,13 +119,17 @@ def test_tiny_train_then_resume_continues(tmp_path: Path):
 def test_short_run_resumes_from_its_final_model(tmp_path: Path, caplog, capsys):
     from stable_baselines3 import PPO
 
+    # A normaliser gamma beside the algorithm's: as in rl-zoo3, the algorithm's wins.
     conf = _small_hyperparams(tmp_path, "ppo", "UavSplinePlace-v0", n_steps=64, batch_size=64,
-                              n_epochs=1, env_kwargs={"bank_size": 2})
+                              n_epochs=1, env_kwargs={"bank_size": 2},
+                              normalize="dict(norm_obs=True, norm_reward=False, gamma=0.5)")
     out = tmp_path / "run"
     # Checkpoint every 10,000 steps: only the final save can be resumed from.
     common = ["train", "--n-envs", "1", "--out", str(out), "--no-progress", "--eval-freq",
               "1000", "--eval-episodes", "1", "--hyperparams", str(conf)]
     assert main([*common, "--timesteps", "128"]) == 0
+    with open(out / "vecnormalize.pkl", "rb") as fh:
+        assert pickle.load(fh).gamma == 0.99
     recorded = json.loads((out / "config.json").read_text())
     assert recorded["eval_episodes"] == 1 and recorded["hyperparams_file"] == str(conf)
     # The file changes between the runs: the resumed run keeps what it was trained with (the
@@ -147,6 +151,10 @@ def test_short_run_resumes_from_its_final_model(tmp_path: Path, caplog, capsys):
     assert "1 scenarios: median J/chord" in capsys.readouterr().out
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["hyperparams"]["n_epochs"] == 1 and cfg["hyperparams"]["learning_rate"] == 3e-4
+    assert cfg["hyperparams_file"] == str(conf)
+    # The recorded values are all a resume needs: the file may be gone.
+    changed.unlink()
+    assert main([*resumed, "--timesteps", "320", "--resume"]) == 0
     # Another env or algorithm is refused by name, before anything is built.
     assert main([*common, "--timesteps", "512", "--resume", "--env", "UavSpline-v0"]) == 2
     assert main([*common, "--timesteps", "512", "--resume", "--algo", "sac"]) == 2

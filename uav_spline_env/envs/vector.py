@@ -295,11 +295,12 @@ def _sb3_adapter_class() -> type:
         def reset(self) -> np.ndarray:
             seed = self._seeds[0]
             # set_options gives each env its own dict; the native env takes one for all.
-            given = [o for o in self._options if o]
-            if any(o != given[0] for o in given):
+            options = self._options[0] or None
+            if any((o or None) != options for o in self._options):
+                self._reset_options()
                 raise ValueError("the native vector env resets every env with the same "
                                  "options; set_options() gave different ones")
-            obs, infos = self.venv.reset(seed=seed, options=given[0] if given else None)
+            obs, infos = self.venv.reset(seed=seed, options=options)
             self.reset_infos = [_row(infos, i) for i in range(self.num_envs)]
             self._reset_seeds()
             self._reset_options()

@@ -126,9 +126,11 @@ def test_sb3_adapter_passes_reset_options_and_infos() -> None:
     assert venv.venv.entry.name == venv.venv.source[3].name
     assert all(i["J"] == i["J0"] > 0 and "obstacle" in i["terms"] for i in venv.reset_infos)
     venv.reset()  # options are used once, as SB3's own vec envs do
-    venv.set_options([{"index": 0}, {"index": 1}])
-    with pytest.raises(ValueError, match="same options"):
-        venv.reset()
+    for options in ([{"index": 0}, {"index": 1}], [{"index": 3}, {}]):
+        venv.set_options(options)
+        with pytest.raises(ValueError, match="same options"):
+            venv.reset()
+        venv.reset()  # the refused options are dropped
     venv.close()
 
 
