@@ -180,11 +180,9 @@ def task_key(task: Task) -> tuple[str, str, int]:
     return task.scenario.name, task.method, task.seed
 
 
-def _finished(task: Task) -> Solution | None:
-    """The task's solution file if it holds this very run: readable, written for the same
-    inputs (a scenario edited since, or another setting, means the run is redone), and its
-    J and metrics those of its curve (an edited file, or one from code that scores
-    differently, is redone too)."""
+def _read(task: Task) -> Solution | None:
+    """The task's solution file if it reads back and was written for the same inputs (a
+    scenario edited since, or another setting, means the run is redone)."""
     path = Path(task.solution_path)
     if not path.is_file():
         return None
@@ -192,28 +190,36 @@ def _finished(task: Task) -> Solution | None:
         sol = read_solution(path)
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None
-    if sol.inputs != task.inputs:
-        return None
-    if evaluate(Problem(task.scenario, task.waypoints), sol.spline) != sol.evaluation:
-        return None
-    return sol
+    return sol if sol.inputs == task.inputs else None
 
 
-def _recover_rows(tasks: list[Task], rows: dict[tuple[str, str, int], dict[str, object]]) -> int:
-    """Add the rows of runs whose solution file exists but whose row is missing; how many.
+def _finished(task: Task) -> Solution | None:
+    """:func:`_read`, and only if its J and metrics are those of its curve (an edited file,
+    or one from code that scores differently, is redone too): a run that can be reused."""
+    sol = _read(task)
+    if sol is None:
+        return None
+    same = evaluate(Problem(task.scenario, task.waypoints), sol.spline) == sol.evaluation
+    return sol if same else None
+
+
+def _recover_rows(
+    tasks: list[Task],
+    rows: dict[tuple[str, str, int], dict[str, object]],
+    finished: dict[tuple[str, str, int], Solution],
+) -> int:
+    """Add the rows of finished runs (``finished``, by :func:`task_key`) whose row is missing;
+    how many.
 
     A run finishes in its worker by writing the solution file (atomically); its row reaches
     ``results.csv`` in the main process. A run that finished as the sweep was interrupted
     therefore has its file but no row: the row is rebuilt from the file rather than re-run.
-    An unreadable or stale file is left for the run to redo.
     """
     recovered = 0
     for task in tasks:
-        if task_key(task) in rows:
-            continue
-        sol = _finished(task)
-        if sol is not None:
-            rows[task_key(task)] = row_from_solution(sol)
+        key = task_key(task)
+        if key not in rows and key in finished:
+            rows[key] = row_from_solution(finished[key])
             recovered += 1
     return recovered
 
@@ -253,7 +259,8 @@ def _run_tasks(
         # Also the runs whose file was written just before the interrupt but whose result had
         # not reached this process yet, and a row whose CSV write the interrupt cut short:
         # results.csv then matches solutions/.
-        _recover_rows(pending, rows)
+        written = {task_key(t): sol for t in pending if (sol := _read(t)) is not None}
+        _recover_rows(pending, rows, written)
         write_rows(csv_path, rows.values())
         raise
     finally:
@@ -319,12 +326,21 @@ def _single_threaded_blas() -> Iterator[None]:
                 os.environ[k] = v
 
 
-def _figures(out: Path, problems: dict[str, Problem], tasks: list[Task]) -> None:
-    """The figures of the runs that finished (a failed run's file is left out)."""
+def _figures(
+    out: Path,
+    problems: dict[str, Problem],
+    tasks: list[Task],
+    finished: dict[tuple[str, str, int], Solution],
+) -> None:
+    """The figures of the runs reused (``finished``) or run now (a failed run's file is left
+    out)."""
     from training.figures import convergence_figure, curvature_figure, paths_figure
 
     fig_dir = out / "figures"
-    done = {task_key(t): sol for t in tasks if (sol := _finished(t)) is not None}
+    done = dict(finished)
+    for t in tasks:
+        if task_key(t) not in done and (sol := _read(t)) is not None:
+            done[task_key(t)] = sol
     histories: dict[str, dict[str, tuple]] = {}
     for name, problem in problems.items():
         sols = {m: sol for (s, m, seed), sol in done.items() if s == name and seed == 0}
@@ -381,11 +397,12 @@ def run(args: argparse.Namespace) -> int:
     tasks = [Task(s, problems[s.name].waypoints, m, seed, str(solution_file(out, s.name, m, seed)),
                   inputs_digest(s, problems[s.name].waypoints, solvers[m], seed))
              for s in scenarios for m in methods for seed in range(seeds)]
-    pending = [t for t in tasks if _finished(t) is None]
+    finished = {task_key(t): sol for t in tasks if (sol := _finished(t)) is not None}
+    pending = [t for t in tasks if task_key(t) not in finished]
     # Rows of runs to redo (stale, damaged or missing files) go now: a failed redo must not
     # leave the old result standing.
     stale = [rows.pop(task_key(t)) for t in pending if task_key(t) in rows]
-    recovered = _recover_rows(tasks, rows)
+    recovered = _recover_rows(tasks, rows, finished)
     if recovered or stale:
         write_rows(csv_path, rows.values())
     if recovered:
@@ -399,7 +416,7 @@ def run(args: argparse.Namespace) -> int:
     text = format_markdown(selected, methods, [s.name for s in scenarios], seeds)
     write_text_atomic(out / "results.md", text)
     if not args.no_figures:
-        _figures(out, problems, tasks)
+        _figures(out, problems, tasks, finished)
     print(text, end="")
     print(f"\nwrote {csv_path}, {out / 'results.md'} and {len(tasks) - len(failures)} solution "
           f"files ({len(tasks) - len(pending)} reused) under {out}")

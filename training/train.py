@@ -58,7 +58,6 @@ _SOURCE_KEYS = ("policy_kwargs", "replay_buffer_kwargs", "normalize")
 _SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
 
 
-
 @dataclass(frozen=True)
 class TrainConfig:
     """One training run.
@@ -428,7 +427,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
                        cfg.timesteps)
         venv.close()
         eval_env.close()
-        if _final_steps(out) != done:
+        if _final_steps(out, recorded) != done:
             # A checkpoint at or past the target, newer than the final model: it becomes it.
             _save_final(model, venv, out)
             _write_config(out, cfg, record, hp_file, resumed_at=done, num_timesteps=done)
@@ -519,12 +518,10 @@ def _save_checkpoint(model, venv, folder: Path) -> None:
         prune_replay_buffers(folder, steps)
 
 
-def _final_steps(out: Path) -> int | None:
-    """Step count of the run's final ``model.zip`` per its ``config.json`` (None: no model)."""
-    try:
-        steps = json.loads((out / "config.json").read_text()).get("num_timesteps")
-    except (OSError, ValueError, AttributeError):
-        return None
+def _final_steps(out: Path, recorded: dict[str, Any] | None) -> int | None:
+    """Step count of the run's final ``model.zip`` per its ``config.json`` (``recorded``;
+    None: no model)."""
+    steps = recorded.get("num_timesteps") if recorded is not None else None
     return steps if (out / "model.zip").exists() and isinstance(steps, int) else None
 
 

@@ -137,7 +137,10 @@ class Scenario:
         to the boundary inside, minus the largest per-axis excess outside (not the Euclidean
         distance to the box there).
         """
-        return self.nearest_wall(points)[0]
+        flat, shape = _flat_points(points)
+        out = np.empty(len(flat))
+        _bounds_distance(flat, self._bounds, out, _NO_WALL)
+        return out.reshape(shape)
 
     def nearest_wall(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`bounds_distance` and which wall it is to, ``(...,)`` each.
@@ -405,16 +408,26 @@ def _flat_points(points: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
     return np.ascontiguousarray(p.reshape(-1, 3)), p.shape[:-1]
 
 
+#: ``wall`` argument of :func:`_bounds_distance` when only the gaps are wanted (the cost).
+_NO_WALL = np.empty(0, dtype=np.intp)
+
+
 @njit(cache=True)
 def _bounds_distance(points, bounds, out, wall):
-    # Walls 0-2: the lower x, y, z bounds; 3-5 the upper ones.
+    # Walls 0-2: the lower x, y, z bounds; 3-5 the upper ones. An empty `wall` is not filled.
+    with_wall = wall.shape[0] > 0
     for i in range(points.shape[0]):
-        jmin, d = 0, points[i, 0] - bounds[0, 0]
-        for j in range(1, 6):
-            g = points[i, j] - bounds[j, 0] if j < 3 else bounds[j - 3, 1] - points[i, j - 3]
-            if g < d:
-                jmin, d = j, g
-        out[i], wall[i] = d, jmin
+        x0, x1, x2 = points[i, 0], points[i, 1], points[i, 2]
+        if with_wall:
+            jmin, d = 0, x0 - bounds[0, 0]
+            for j in range(1, 6):
+                g = points[i, j] - bounds[j, 0] if j < 3 else bounds[j - 3, 1] - points[i, j - 3]
+                if g < d:
+                    jmin, d = j, g
+            out[i], wall[i] = d, jmin
+        else:
+            out[i] = min(x0 - bounds[0, 0], x1 - bounds[1, 0], x2 - bounds[2, 0],
+                         bounds[0, 1] - x0, bounds[1, 1] - x1, bounds[2, 1] - x2)
 
 
 # The band's per-point work is a short loop over a cell's few candidates: compiled, because in
