@@ -32,6 +32,7 @@ __all__ = [
     "min_knot_gap",
     "parameterize",
     "repair_knots",
+    "rescale_gaps",
     "uniform_knots",
 ]
 
@@ -452,6 +453,85 @@ def repair_knots(interior: np.ndarray, min_gap: float) -> np.ndarray:
 
 
 _ARANGE = np.arange(257, dtype=float)
+
+
+def rescale_gaps(gaps: np.ndarray, scale: np.ndarray, min_gap: float) -> np.ndarray:
+    """Interior knots whose spans are ``gaps * scale``, renormalised to sum 1 and repaired.
+
+    The same knots as ``repair_knots(cumsum(g / g.sum())[:-1], min_gap)`` with
+    ``g = gaps * scale`` (bit for bit), in one compiled pass: a knot-placement action is
+    mapped once per env step and once per batch of a learned solver's draws, where numpy's
+    dozen small calls cost several times the arithmetic.
+
+    Parameters
+    ----------
+    gaps : ndarray, shape (q + 1,)
+        Positive spans of a base knot vector on [0, 1] (including those to 0 and 1).
+    scale : ndarray, shape (P, q + 1)
+        Positive factors per span.
+    min_gap : float
+        As :func:`repair_knots`; must be < 1 / (q + 1).
+
+    Returns
+    -------
+    ndarray, shape (P, q)
+    """
+    gaps = np.ascontiguousarray(gaps, dtype=float)
+    scale = np.ascontiguousarray(scale, dtype=float)
+    q = len(gaps) - 1
+    if scale.ndim != 2 or scale.shape[1] != q + 1:
+        raise ValueError(f"scale must be (P, {q + 1}), got {scale.shape}")
+    if q > 0 and min_gap * (q + 1) >= 1.0:
+        raise ValueError(f"min_gap {min_gap} too large for {q} interior knots")
+    out = np.empty((len(scale), q))
+    _rescale_gaps(gaps, scale, float(min_gap), out)
+    return out
+
+
+@njit(cache=True)
+def _pairwise_sum(x):
+    """``x.sum()`` exactly as numpy adds a contiguous row: unrolled by 8 up to 128 values,
+    halved (at a multiple of 8) above."""
+    n = len(x)
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += x[i]
+        return res
+    if n > 128:
+        half = n // 2
+        half -= half % 8
+        return _pairwise_sum(x[:half]) + _pairwise_sum(x[half:])
+    r = x[:8].copy()
+    i = 8
+    while i < n - n % 8:
+        for j in range(8):
+            r[j] += x[i + j]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += x[i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _rescale_gaps(gaps, scale, min_gap, out):
+    P, n = scale.shape
+    q = n - 1
+    hi = 1.0 - n * min_gap
+    g = np.empty(n)
+    for p in range(P):
+        for i in range(n):
+            g[i] = gaps[i] * scale[p, i]
+        total = _pairwise_sum(g)
+        acc = 0.0
+        run = -np.inf
+        for i in range(q):
+            acc += g[i] / total  # positive spans: increasing, so repair needs no sort
+            off = min_gap * (i + 1.0)
+            run = max(run, acc - off)
+            out[p, i] = min(max(run, 0.0), hi) + off
 
 
 def uniform_knots(n_control: int, degree: int = 3) -> np.ndarray:

@@ -15,6 +15,7 @@ from uav_spline_env.bspline import (
     fit_control_points,
     parameterize,
     repair_knots,
+    rescale_gaps,
     uniform_knots,
 )
 
@@ -217,6 +218,30 @@ def test_repair_always_gives_valid_knots(values, frac):
     assert np.all(np.diff(full) >= gap - 1e-12)
     # A valid vector is left alone.
     np.testing.assert_allclose(repair_knots(k, gap), k, atol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 100_000), st.sampled_from([0, 1, 6, 7, 8, 10, 17, 127, 128, 158, 300]),
+       st.floats(0.0, 0.9))
+def test_rescaled_gaps_are_the_repaired_cumulative_sum(seed, q, frac):
+    # The compiled action map against its numpy definition, bit for bit (numpy's own
+    # summation order, also above 128 spans where it splits the sum).
+    rng = np.random.default_rng(seed)
+    gap = frac / (q + 1)
+    gaps = rng.uniform(0.01, 1.0, q + 1)
+    gaps /= gaps.sum()
+    scale = np.exp(rng.uniform(-2.5, 2.5, (5, q + 1)))
+    g = gaps * scale
+    g /= g.sum(axis=-1, keepdims=True)
+    expected = repair_knots(np.cumsum(g, axis=-1)[:, :-1], gap)
+    np.testing.assert_array_equal(rescale_gaps(gaps, scale, gap), expected)
+
+
+def test_rescaled_gaps_refuse_bad_shapes():
+    with pytest.raises(ValueError):
+        rescale_gaps(np.full(4, 0.25), np.ones((2, 3)), 0.01)
+    with pytest.raises(ValueError):
+        rescale_gaps(np.full(4, 0.25), np.ones((2, 4)), 0.3)
 
 
 @settings(max_examples=40, deadline=None)

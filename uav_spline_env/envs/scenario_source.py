@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Union
 
 import numpy as np
+from numba import njit
 
 from uav_spline_env.config import CostConfig, SplineConfig, preset
 from uav_spline_env.cost import TERMS, CostResult
@@ -118,12 +119,19 @@ def _bin_index(u: np.ndarray, n_bins: int) -> np.ndarray:
 def _bin_table(u: np.ndarray, n_bins: int) -> np.ndarray:
     """Padded ``(n_bins, K)`` indices into ``u`` per bin; padding points at index ``len(u)``."""
     b = _bin_index(u, n_bins)
-    order = np.argsort(b, kind="stable")
     counts = np.bincount(b, minlength=n_bins)
-    starts = np.cumsum(counts) - counts
     table = np.full((n_bins, max(int(counts.max()), 1)), len(u), dtype=np.intp)
-    table[b[order], np.arange(len(u)) - starts[b[order]]] = order
+    _fill_bins(b, table)
     return table
+
+
+@njit(cache=True)
+def _fill_bins(b, table):
+    """Each bin's indices in increasing order (a stable sort by bin)."""
+    fill = np.zeros(len(table), dtype=np.intp)
+    for i in range(len(b)):
+        table[b[i], fill[b[i]]] = i
+        fill[b[i]] += 1
 
 
 def _turning_angles(points: np.ndarray) -> np.ndarray:
@@ -131,17 +139,40 @@ def _turning_angles(points: np.ndarray) -> np.ndarray:
     a = np.zeros(len(points))
     if len(points) < 3:
         return a
-    d1 = np.diff(points, axis=0)
-    n = np.linalg.norm(d1, axis=1)
-    ok = n > 1e-12
-    e = np.divide(d1, n[:, None], out=np.zeros_like(d1), where=ok[:, None])
-    cos = np.clip((e[:-1] * e[1:]).sum(axis=1), -1.0, 1.0)
-    a[1:-1] = np.where(ok[:-1] & ok[1:], np.arccos(cos), 0.0)
+    cos = np.empty(len(points) - 2)
+    ok = np.empty(len(points) - 2, dtype=np.bool_)
+    _turn_cosines(np.ascontiguousarray(points, dtype=float), cos, ok)
+    a[1:-1] = np.where(ok, np.arccos(cos), 0.0)
     return a
 
 
-def path_features(problem: Problem, n_bins: int = N_BINS) -> np.ndarray:
+@njit(cache=True)
+def _turn_cosines(points, cos, ok):
+    """Cosine of the turn at each inner vertex (clipped to [-1, 1]) and whether both of its
+    segments are longer than 1e-12 m; a zero-length segment's direction counts as 0."""
+    W = len(points)
+    e = np.zeros((W - 1, 3))
+    long = np.empty(W - 1, dtype=np.bool_)
+    for i in range(W - 1):
+        dx = points[i + 1, 0] - points[i, 0]
+        dy = points[i + 1, 1] - points[i, 1]
+        dz = points[i + 1, 2] - points[i, 2]
+        n = np.sqrt(dx * dx + dy * dy + dz * dz)
+        long[i] = n > 1e-12
+        if long[i]:
+            e[i, 0], e[i, 1], e[i, 2] = dx / n, dy / n, dz / n
+    for i in range(W - 2):
+        c = e[i, 0] * e[i + 1, 0] + e[i, 1] * e[i + 1, 1] + e[i, 2] * e[i + 1, 2]
+        cos[i] = min(max(c, -1.0), 1.0)
+        ok[i] = long[i] and long[i + 1]
+
+
+def path_features(
+    problem: Problem, n_bins: int = N_BINS, turn: np.ndarray | None = None
+) -> np.ndarray:
     """Per-bin features of the raw path, all in [-1, 1], shape ``(n_bins, 3)``.
+
+    ``turn`` is the waypoints' turning angles, rad, shape ``(W,)``, when already at hand.
 
     Columns (:data:`PATH_FEATURES`):
 
@@ -152,14 +183,13 @@ def path_features(problem: Problem, n_bins: int = N_BINS) -> np.ndarray:
       the raw polyline sampled in the bin.
     """
     u, wp = problem.params, problem.waypoints
-    b = _bin_index(u, n_bins)
-    turn = np.zeros(n_bins)
-    np.maximum.at(turn, b, _turning_angles(wp) / np.pi)
-    counts = np.bincount(b, minlength=n_bins).astype(float)
-    density = np.tanh(counts / (len(u) / n_bins) - 1.0)
+    angles = _turning_angles(wp) if turn is None else turn
     su = (np.arange(n_bins * RAW_SAMPLES_PER_BIN) + 0.5) / (n_bins * RAW_SAMPLES_PER_BIN)
-    keep = np.r_[True, np.diff(u) > 0]
-    pts = np.stack([np.interp(su, u[keep], wp[keep, i]) for i in range(3)], axis=-1)
+    turn = np.zeros(n_bins)
+    counts = np.zeros(n_bins)
+    pts = np.empty((len(su), 3))
+    _raw_path_bins(u, wp, angles / np.pi, su, turn, counts, pts)
+    density = np.tanh(counts / (len(u) / n_bins) - 1.0)
     d = problem.scenario.signed_distance(pts)
     d = np.minimum(d, problem.scenario.buffer + 10.0 * RAW_CLEARANCE_SCALE_M)  # inf-safe
     dmin = d.reshape(n_bins, RAW_SAMPLES_PER_BIN).min(axis=1)
@@ -167,7 +197,51 @@ def path_features(problem: Problem, n_bins: int = N_BINS) -> np.ndarray:
     return np.stack([turn, density, clearance], axis=-1)
 
 
-def gap_features(problem: Problem, knots: np.ndarray, result: CostResult) -> np.ndarray:
+# Compiled: the bins and the interpolation are a dozen small numpy calls (ufunc.at, three
+# np.interp) that cost far more than their arithmetic, once per observation.
+
+
+@njit(cache=True)
+def _raw_path_bins(u, wp, turn_value, su, turn, counts, pts):
+    """Per-bin largest ``turn_value`` and waypoint count (``_bin_index`` bins of ``u``), and
+    the polyline at ``su`` exactly as ``np.interp`` over the points where ``u`` increases."""
+    n_bins = len(turn)
+    for i in range(len(u)):
+        k = min(int(u[i] * n_bins), n_bins - 1)
+        counts[k] += 1.0
+        turn[k] = max(turn[k], turn_value[i])
+    keep = np.empty(len(u), dtype=np.intp)
+    n = 0
+    for i in range(len(u)):
+        if i == 0 or u[i] > u[i - 1]:
+            keep[n] = i
+            n += 1
+    j = 0
+    for s in range(len(su)):
+        x = su[s]
+        for e in range(3):
+            lo, hi = keep[0], keep[n - 1]
+            if x >= u[hi]:
+                pts[s, e] = wp[hi, e]
+                continue
+            if x < u[lo]:
+                pts[s, e] = wp[lo, e]
+                continue
+            while j < n - 2 and u[keep[j + 1]] <= x:
+                j += 1
+            a, b = keep[j], keep[j + 1]
+            slope = (wp[b, e] - wp[a, e]) / (u[b] - u[a])
+            y = slope * (x - u[a]) + wp[a, e]
+            if np.isnan(y):  # np.interp's fallbacks
+                y = slope * (x - u[b]) + wp[b, e]
+                if np.isnan(y) and wp[a, e] == wp[b, e]:
+                    y = wp[a, e]
+            pts[s, e] = y
+
+
+def gap_features(
+    problem: Problem, knots: np.ndarray, result: CostResult, turn: np.ndarray | None = None
+) -> np.ndarray:
     """Features of each knot gap of a spline, all in [-1, 1], shape ``(q + 1, 5)``.
 
     The gaps are ``[0, t_1), [t_1, t_2), ..., [t_q, 1]`` of the interior ``knots``: exactly
@@ -190,6 +264,8 @@ def gap_features(problem: Problem, knots: np.ndarray, result: CostResult) -> np.
         Interior knots of the spline that ``result`` scored.
     result : CostResult
         ``problem.cost(..., samples=True)`` of that one spline.
+    turn : ndarray, shape (W,), optional
+        The waypoints' turning angles, rad, when already at hand.
     """
     cfg = problem.cost_config
     b, m = problem.scenario.buffer, cfg.clearance_margin_m
@@ -199,17 +275,37 @@ def gap_features(problem: Problem, knots: np.ndarray, result: CostResult) -> np.
     q = len(knots)
     out = np.zeros((q + 1, len(GAP_FEATURES)))
     out[:, [1, 3]] = np.tanh(1.0)
-    gw = np.searchsorted(knots, problem.params, side="right")
-    gs = np.searchsorted(knots, problem.sample_params, side="right")
-    np.maximum.at(out[:, 0], gw, _turning_angles(problem.waypoints) / np.pi)
+    angles = _turning_angles(problem.waypoints) if turn is None else turn
     raw = problem.scenario.signed_distance(problem.waypoints)
-    np.minimum.at(out[:, 1], gw, np.tanh((np.minimum(raw, b + 1e3) - b) / RAW_CLEARANCE_SCALE_M))
-    kappa = smp["kappa"][0] / cfg.limits.kappa_max_per_m
-    np.maximum.at(out[:, 2], gs, np.tanh(np.sqrt(kappa)))
-    clear = np.tanh((np.minimum(smp["clearance"][0], b + m) - b) / m)
-    np.minimum.at(out[:, 3], gs, clear)
-    np.maximum.at(out[:, 4], gw, np.tanh(smp["residual"][0] / (3.0 * cfg.data_scale_m)))
+    _gap_bins(
+        knots,
+        problem.params,
+        problem.sample_params,
+        angles / np.pi,
+        np.tanh((np.minimum(raw, b + 1e3) - b) / RAW_CLEARANCE_SCALE_M),
+        np.tanh(np.sqrt(smp["kappa"][0] / cfg.limits.kappa_max_per_m)),
+        np.tanh((np.minimum(smp["clearance"][0], b + m) - b) / m),
+        np.tanh(smp["residual"][0] / (3.0 * cfg.data_scale_m)),
+        out,
+    )
     return out
+
+
+@njit(cache=True)
+def _gap_bins(knots, params, sample_params, turn, raw, kappa, clear, residual, out):
+    """Largest (turn, kappa, residual) and least (raw, clear) value per knot gap, into
+    ``out``'s columns: waypoint values by ``params``, sample values by ``sample_params``."""
+    gw = np.searchsorted(knots, params, side="right")
+    gs = np.searchsorted(knots, sample_params, side="right")
+    for i in range(len(params)):
+        g = gw[i]
+        out[g, 0] = max(out[g, 0], turn[i])
+        out[g, 1] = min(out[g, 1], raw[i])
+        out[g, 4] = max(out[g, 4], residual[i])
+    for i in range(len(sample_params)):
+        g = gs[i]
+        out[g, 2] = max(out[g, 2], kappa[i])
+        out[g, 3] = min(out[g, 3], clear[i])
 
 
 class SplineFeaturizer:
@@ -340,13 +436,14 @@ def prepare_problem(problem: Problem, n_bins: int = N_BINS) -> PreparedScenario:
     if not (np.isfinite(j0) and j0 > 0):
         raise RuntimeError(f"{scenario.name}: chord fit has invalid cost J0={j0!r}")
     featurizer = SplineFeaturizer(problem, n_bins)
+    turn = _turning_angles(problem.waypoints)
     arrays = [
         knots,
         full,
         c,
-        path_features(problem, n_bins),
+        path_features(problem, n_bins, turn),
         featurizer(res)[0],
-        gap_features(problem, knots, res),
+        gap_features(problem, knots, res, turn),
     ]
     for a in arrays:
         a.setflags(write=False)

@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
-from uav_spline_env.bspline import Spline
+from uav_spline_env.bspline import Spline, rescale_gaps
 from uav_spline_env.config import CostConfig
 from uav_spline_env.cost import TERMS
 from uav_spline_env.envs.scenario_source import (
@@ -92,9 +92,10 @@ def knots_from_action(
     a = check_action(a, a.shape)
     if not a.any():
         return np.broadcast_to(base, a.shape[:-1] + (q,)).copy()
-    gaps = np.diff(base, prepend=0.0, append=1.0) * np.exp(alpha * a)
-    gaps /= gaps.sum(axis=-1, keepdims=True)
-    return problem.repair(np.cumsum(gaps, axis=-1)[..., :-1])
+    scale = np.exp(alpha * a)
+    knots = rescale_gaps(np.diff(base, prepend=0.0, append=1.0), scale.reshape(-1, q + 1),
+                         problem.min_gap)
+    return knots.reshape(a.shape[:-1] + (q,))
 
 
 def action_from_knots(
