@@ -3,9 +3,11 @@
 * ``ppo`` — the policy places every interior knot from one inference (the env's observation
   of the problem, the saved ``VecNormalize`` statistics, the env's action map
   :func:`~uav_spline_env.envs.uav_spline_place.knots_from_action`); control points by the
-  pinned least-squares fit. The policy is a Gaussian over placements: its mean and 47 draws
-  from it are scored in one batched fit-and-cost call and the lowest J is kept (sampling
-  decoding, as learned routing heuristics do). ``ppo-greedy`` is the mean action alone.
+  pinned least-squares fit. The policy is a Gaussian over placements: its mean, the
+  chord-length knots (action 0) and 30 draws from it (at 2 and 3 times its standard
+  deviation in turn) are scored in one batched fit-and-cost call, then 16 draws around the
+  best of them (at its standard deviation), and the lowest J is kept (sampling decoding, as
+  learned routing heuristics do). ``ppo-greedy`` is the mean action alone.
 * ``ppo+refine`` — ``ppo``'s knots, then the curvature-aware refinement
   (:func:`agents.refine.refine`). As in
   ``ga+refine``, the chord-length knots are refined too and the better result kept (safe
@@ -52,7 +54,7 @@ from agents.refine import (
 from agents.registry import SolverUnavailable
 from agents.solver import make_solution
 from uav_spline_env.config import SplineConfig
-from uav_spline_env.envs.scenario_source import N_BINS, prepare_problem
+from uav_spline_env.envs.scenario_source import N_BINS, PreparedScenario, prepare_problem
 from uav_spline_env.envs.uav_spline import UavSplineEnv
 from uav_spline_env.envs.uav_spline_place import (
     DEFAULT_ALPHA,
@@ -67,6 +69,7 @@ __all__ = [
     "CHECKPOINT_NAME",
     "DEFAULT_POLICY_DIR",
     "DEFAULT_SAMPLES",
+    "DEFAULT_TEMPERATURES",
     "DEFAULT_REFINE_POLICY_DIR",
     "MAX_SAMPLES",
     "KnotPolicy",
@@ -86,10 +89,12 @@ DEFAULT_REFINE_POLICY_DIR = Path(__file__).resolve().parent / "policies" / "ppo_
 #: File name of a training run's checkpoint, ``DIR/checkpoints/model_<steps>_steps.zip``.
 CHECKPOINT_NAME = re.compile(r"model_(\d+)_steps\.zip")
 
-#: Knot vectors ``ppo`` takes from the policy's distribution (the mean action included).
+#: Knot vectors ``ppo`` scores: the mean action, the chord-length knots and 30 draws, then
+#: 16 draws around the best of those.
 DEFAULT_SAMPLES = 48
-#: Scale of the policy's standard deviation for those draws.
-DEFAULT_TEMPERATURE = 2.0
+#: Scales of the policy's standard deviation for those draws, taken in turn (half of them
+#: wider: chosen on the validation scenarios, see the README).
+DEFAULT_TEMPERATURES = (2.0, 3.0)
 #: Most draws in one solve: all are fitted and scored in one batch (~45 kB each).
 MAX_SAMPLES = 4096
 
@@ -182,18 +187,16 @@ class KnotPolicy:
         mean, _ = self.action_distribution(obs)
         return np.tanh(mean) if self.algo == "sac" else mean
 
-    def sample_knots(
-        self, problem: Problem, n: int, rng: np.random.Generator, temperature: float = 1.0
-    ) -> np.ndarray:
-        """``n`` knot vectors from one inference: the mean action, then ``n - 1`` draws.
-
-        The policy is a diagonal Gaussian over actions; draws use its standard deviation
-        scaled by ``temperature`` and are clipped to [-1, 1], as the env clips them.
+    def distribution(self, problem: Problem) -> tuple[PreparedScenario, np.ndarray, np.ndarray]:
+        """The env's observation of ``problem`` and the policy's Gaussian there.
 
         Returns
         -------
-        ndarray, shape (n, q)
-            Repaired interior knots; row 0 is the deterministic (mean-action) placement.
+        entry : PreparedScenario
+            What the observation was built from (its ``chord_knots`` are the action map's
+            base knots).
+        mean, std : ndarray, shape (A,)
+            As :meth:`action_distribution`.
         """
         if problem.n_control != self.n_control:
             raise ValueError(
@@ -202,13 +205,12 @@ class KnotPolicy:
             )
         entry = prepare_problem(problem, self.n_bins)
         obs = observation(entry, observation_layout(problem.n_interior, self.n_bins))
-        mean, std = self.action_distribution(obs)
-        actions = np.repeat(mean[None], n, axis=0)
-        actions[1:] += temperature * std * rng.standard_normal((n - 1, mean.size))
-        if self.algo == "sac":
-            np.tanh(actions, out=actions)
-        np.clip(actions, -1.0, 1.0, out=actions)
-        return knots_from_action(problem, actions, self.alpha, base_knots=entry.chord_knots)
+        return (entry, *self.action_distribution(obs))
+
+    def squash(self, raw: np.ndarray) -> np.ndarray:
+        """Actions in [-1, 1] from Gaussian draws: clipped, as the env clips them (SAC's
+        tanh first). Shape unchanged."""
+        return np.clip(np.tanh(raw) if self.algo == "sac" else raw, -1.0, 1.0)
 
 
 def numpy_actor(policy: Any) -> tuple | None:
@@ -344,21 +346,58 @@ def _load_policy(path: Path) -> KnotPolicy:
 class PPOSolver:
     """The policy's knots, control points by the pinned least-squares fit.
 
-    One inference gives the policy's action distribution; ``samples`` knot vectors are
-    taken from it (the mean action first, then draws at ``temperature`` times its standard
-    deviation, seeded by ``seed``), all fitted and scored in one batched call, and the one
-    with the lowest J is kept. ``samples=1`` is the deterministic policy alone (``ppo-greedy``).
+    One inference gives the policy's action distribution. The first round takes the mean
+    action, the chord-length knots when ``chord``, and draws at ``temperatures`` times its
+    standard deviation in turn (seeded by ``seed``); the last ``local_fraction`` of the
+    ``samples`` (rounded down) are drawn in a second round around the first round's best
+    action, at ``local_temperature`` times the standard deviation. Each round is fitted and
+    scored in one batched call, and the knots with the lowest J are kept. ``samples=1`` is
+    the deterministic policy alone (``ppo-greedy``).
+
+    Parameters
+    ----------
+    name : str
+    model_dir : str, optional
+        Policy folder (default :data:`DEFAULT_POLICY_DIR`).
+    samples : int
+        Knot vectors scored, in [1, :data:`MAX_SAMPLES`] (default :data:`DEFAULT_SAMPLES`).
+    temperatures : tuple of float
+        Scales of the policy's standard deviation, >= 0 (default
+        :data:`DEFAULT_TEMPERATURES`).
+    chord : bool
+        Score the chord-length knots as one of the samples (default True): on easy layouts
+        the chord fit is often within a few per cent of the GA, where the policy's draws
+        scatter around it.
+    local_fraction : float
+        Share of ``samples`` in the second round, in [0, 1) (default 1/3: 32 + 16 of 48).
+    local_temperature : float
+        Scale of the standard deviation in the second round, >= 0 (default 1).
     """
 
     name: str = "ppo"
     model_dir: str | None = None
     samples: int = DEFAULT_SAMPLES
-    temperature: float = DEFAULT_TEMPERATURE
+    temperatures: tuple[float, ...] = DEFAULT_TEMPERATURES
+    chord: bool = True
+    local_fraction: float = 1 / 3
+    local_temperature: float = 1.0
     policy: KnotPolicy = field(init=False, repr=False, compare=False)
+    _scales: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        if not 1 <= int(self.samples) <= MAX_SAMPLES or not self.temperature >= 0:
-            raise ValueError(f"samples must be in [1, {MAX_SAMPLES}] and temperature >= 0")
+        temps = tuple(float(t) for t in np.atleast_1d(self.temperatures))
+        if not 1 <= int(self.samples) <= MAX_SAMPLES or not temps or not all(
+                t >= 0 for t in temps):
+            raise ValueError(f"samples must be in [1, {MAX_SAMPLES}] and temperatures a "
+                             f"non-empty tuple of values >= 0, got {self.samples!r} and "
+                             f"{self.temperatures!r}")
+        if not (0 <= self.local_fraction < 1 and self.local_temperature >= 0):
+            raise ValueError(f"local_fraction must be in [0, 1) and local_temperature >= 0, got "
+                             f"{self.local_fraction!r} and {self.local_temperature!r}")
+        object.__setattr__(self, "temperatures", temps)
+        n_first = self.samples - int(self.samples * self.local_fraction)
+        draws = n_first - 1 - (self.chord and n_first >= 2)
+        object.__setattr__(self, "_scales", np.r_[0.0, np.resize(temps, draws)][:, None])
         policy = load_policy(self.model_dir)
         if policy.env_id != "UavSplinePlace-v0":
             raise SolverUnavailable(
@@ -378,11 +417,34 @@ class PPOSolver:
 
     def best_knots(self, problem: Problem, rng: np.random.Generator) -> tuple[np.ndarray, int]:
         """The lowest-J of the policy's ``samples`` knot vectors, and how many were scored."""
-        cand = self.policy.sample_knots(problem, int(self.samples), rng, self.temperature)
-        if len(cand) == 1:
-            return cand[0], 1
-        res, _ = problem.cost_of_knots(cand)
-        return cand[int(np.argmin(res.total))], len(cand)
+        policy = self.policy
+        entry, mean, std = policy.distribution(problem)
+
+        def score(actions: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+            """The lowest J of a batch of actions, with its action and knots."""
+            cand = knots_from_action(problem, actions, policy.alpha, base_knots=entry.chord_knots)
+            total = problem.cost_of_knots(cand)[0].total
+            i = int(np.argmin(total))
+            return float(total[i]), actions[i], cand[i]
+
+        n_local = int(self.samples * self.local_fraction)
+        # Round one: the mean action (scale 0), then draws at the temperatures in turn.
+        actions = policy.squash(mean + (self._scales * std)
+                                * rng.standard_normal((len(self._scales), mean.size)))
+        if self.samples == 1:
+            return knots_from_action(problem, actions[0], policy.alpha,
+                                     base_knots=entry.chord_knots), 1
+        best = score(actions)
+        if self.chord and self.samples - n_local >= 2 and entry.j0 < best[0]:
+            # Action 0, the chord-length knots: scored already, for the observation (J0).
+            best = (entry.j0, np.zeros_like(mean), entry.chord_knots)
+        if n_local:
+            # Round two, around the best placement: the policy's draws land near a good
+            # basin more often than in it (the README's decoding table).
+            local = np.clip(best[1] + (self.local_temperature * std)
+                            * rng.standard_normal((n_local, mean.size)), -1.0, 1.0)
+            best = min(best, score(local), key=lambda r: r[0])
+        return best[2], self.samples
 
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
@@ -407,19 +469,18 @@ class _PolicyGuided:
     name : str
     model_dir : str, optional
         Policy folder (default :data:`DEFAULT_POLICY_DIR`).
-    samples, temperature : int, float
-        ``ppo``'s sampling (defaults :data:`DEFAULT_SAMPLES`, :data:`DEFAULT_TEMPERATURE`).
+    samples : int
+        ``ppo``'s knot vectors (default :data:`DEFAULT_SAMPLES`; its other settings are
+        :class:`PPOSolver`'s defaults).
     """
 
     name: str = ""
     model_dir: str | None = None
     samples: int = DEFAULT_SAMPLES
-    temperature: float = DEFAULT_TEMPERATURE
     placer: PPOSolver = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        placer = PPOSolver(model_dir=self.model_dir, samples=self.samples,
-                           temperature=self.temperature)
+        placer = PPOSolver(model_dir=self.model_dir, samples=self.samples)
         object.__setattr__(self, "placer", placer)
 
     @property

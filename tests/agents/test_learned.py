@@ -53,6 +53,56 @@ def test_sampling_keeps_the_best_placement(test_problems):
         np.testing.assert_array_equal(s.spline.knots, sampled.solve(p, seed=3).spline.knots)
 
 
+def test_sampling_never_loses_to_the_chord_knots(test_problems):
+    # The chord-length knots are one of ppo's placements, so it is never worse than the chord
+    # baseline (the policy's draws alone were on several unseen layouts).
+    ppo, chord = make_solver("ppo"), make_solver("chord")
+    # An empty airspace, where the chord fit is all but optimal: the policy's draws alone
+    # were 2.7 % worse than it.
+    climb = Problem.from_scenario(scenario_from_dict(dict(
+        name="climb", bounds=[[0, 300], [0, 300], [0, 400]], start=[150, 150, 10],
+        goal=[150, 150, 390], obstacles=[])))
+    for p in [climb, *test_problems[:8]]:
+        assert ppo.solve(p).evaluation.total <= chord.solve(p).evaluation.total * (1 + 1e-9)
+    no_chord = PPOSolver(chord=False, samples=2, local_fraction=0.0)
+    assert no_chord.best_knots(test_problems[0], np.random.default_rng(0))[1] == 2
+
+
+def test_second_round_searches_around_the_first_rounds_best(test_problems, monkeypatch):
+    solver = PPOSolver(samples=48)
+    p = test_problems[0]
+    batches = []
+    original = Problem.cost_of_knots
+
+    def record(self, interior):
+        batches.append(np.array(interior))
+        return original(self, interior)
+
+    monkeypatch.setattr(Problem, "cost_of_knots", record)
+    knots, scored = solver.best_knots(p, np.random.default_rng(5))
+    # 32 in round one (the mean, the chord knots scored for the observation, 30 draws), 16 in
+    # round two; the result is the lowest J of both rounds and the chord knots.
+    assert [len(b) for b in batches] == [31, 16] and scored == 48
+    monkeypatch.undo()
+    j = [p.cost_of_knots(b)[0].total for b in batches]
+    j_chord = p.cost_of_knots(p.chord_knots()[None])[0].total[0]
+    j_best = p.cost_of_knots(knots[None])[0].total[0]
+    assert j_best == pytest.approx(min(j[0].min(), j[1].min(), j_chord), rel=1e-12)
+    # Round two lies near round one's best placement, closer than round one's own spread.
+    best_first = batches[0][np.argmin(j[0])]
+    spread = np.abs(batches[0] - batches[0][0]).mean()
+    assert np.abs(batches[1] - best_first).mean() < spread
+    single = PPOSolver(samples=48, local_fraction=0.0)
+    assert single.best_knots(p, np.random.default_rng(5))[1] == 48
+
+
+def test_decoding_settings_are_checked():
+    for bad in (dict(samples=0), dict(temperatures=()), dict(temperatures=(-1.0,)),
+                dict(local_fraction=1.0), dict(local_temperature=-0.5)):
+        with pytest.raises(ValueError):
+            PPOSolver(**bad)
+
+
 def test_policy_is_deterministic_and_knots_valid(test_problems):
     solver = PPOSolver()
     for p in test_problems[:4]:
