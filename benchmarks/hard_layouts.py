@@ -9,8 +9,12 @@ clearance from the numpy brute-force distances (``ObstacleField``), length and c
 those samples. Prints per method the collision-free count, the check's disagreements, and for
 ``ppo`` the median J and time ratios to ``ga``.
 
-Run: ``python benchmarks/hard_layouts.py [--out runs/hard_layouts] [--methods ...]``
-(1-2 minutes on 2 cores).
+``--scenarios DIR`` runs the same on a folder of scenario files instead, e.g. the 38 files an
+independent tester wrote (``benchmarks/independent_scenarios/``: other airspace sizes, start
+and goal near walls, tiny and huge obstacles, given waypoints, zero and large buffers).
+
+Run: ``python benchmarks/hard_layouts.py [--out runs/hard_layouts] [--methods ...]
+[--scenarios DIR]`` (1-2 minutes on 2 cores).
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import numpy as np
 from scipy.interpolate import BSpline
 
 from training.cli import main as cli
+from training.compare import solution_file
 from uav_spline_env.io import load_scenario, save_scenario
 from uav_spline_env.solution import read_solution
 from uav_spline_env.world import Box, Cylinder, Scenario
@@ -116,11 +121,19 @@ def check(scenario: Scenario, path: Path) -> list[str]:
     d1, d2 = curve(u, 1), curve(u, 2)
     kappa = np.linalg.norm(np.cross(d1, d2), axis=1) / np.linalg.norm(d1, axis=1) ** 3
     clearance = (float(scenario.field.distances(x).min()) if scenario.obstacles else np.inf)
+    # A stop-and-reverse along a line has C' x C'' = 0: seen instead as the tangent turning
+    # by more than 90 degrees from one sample to the next.
+    reverses = bool((np.einsum("ij,ij->i", d1[:-1], d1[1:]) < 0.0).any())
     problems = []
     if abs(m.length_m / length - 1.0) > 1e-3:
         problems.append(f"length {m.length_m:.2f} vs {length:.2f}")
-    # 2 %, or 1e-9 1/m for a straight curve (rounding noise: a 1e9 m radius).
-    if abs(m.max_curvature_per_m - kappa.max()) > 0.02 * kappa.max() + 1e-9:
+    if reverses:
+        # Its curvature is unbounded, so the value depends on the sampling; the metric must
+        # report a turn tighter than a 1 m radius.
+        if m.max_curvature_per_m < 1.0:
+            problems.append(f"reverses, but max curvature {m.max_curvature_per_m:.5g}")
+    # 2 %, or 1e-6 1/m for a straight curve (rounding noise: a 1000 km radius).
+    elif abs(m.max_curvature_per_m - kappa.max()) > 0.02 * kappa.max() + 1e-6:
         problems.append(f"max curvature {m.max_curvature_per_m:.5g} vs {kappa.max():.5g}")
     if np.isfinite(clearance) and abs(m.min_clearance_m - clearance) > 0.05:
         problems.append(f"min clearance {m.min_clearance_m:.3f} vs {clearance:.3f}")
@@ -135,10 +148,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("runs/hard_layouts"))
     ap.add_argument("--methods", default="ga,ppo,ppo+refine,ga+refine")
+    ap.add_argument("--scenarios", type=Path, default=None,
+                    help="a folder of scenario files instead of the built-in hard layouts")
     args = ap.parse_args()
-    folder = args.out / "scenarios"
-    for s in layouts():
-        save_scenario(s, folder / f"{s.name}.json")
+    folder = args.scenarios
+    if folder is None:
+        folder = args.out / "scenarios"
+        for s in layouts():
+            save_scenario(s, folder / f"{s.name}.json")
     status = cli(["compare", "--scenarios", str(folder), "--methods", args.methods,
                   "--out", str(args.out / "compare"), "--no-figures"])
     if status:
@@ -154,8 +171,7 @@ def main() -> None:
     for method, runs in by.items():
         bad = 0
         for name in runs:
-            stem = f"{name}__{method}__seed0.json"
-            issues = check(scenarios[name], args.out / "compare" / "solutions" / stem)
+            issues = check(scenarios[name], solution_file(args.out / "compare", name, method, 0))
             for msg in issues:
                 print(f"  {name} / {method}: {msg}")
             bad += bool(issues)
