@@ -61,6 +61,7 @@ from uav_spline_env.envs.uav_spline_place import (
     knots_from_action,
     observation,
     observation_layout,
+    warm_up,
 )
 from uav_spline_env.problem import Problem
 from uav_spline_env.solution import Solution
@@ -68,9 +69,9 @@ from uav_spline_env.solution import Solution
 __all__ = [
     "CHECKPOINT_NAME",
     "DEFAULT_POLICY_DIR",
+    "DEFAULT_REFINE_POLICY_DIR",
     "DEFAULT_SAMPLES",
     "DEFAULT_TEMPERATURES",
-    "DEFAULT_REFINE_POLICY_DIR",
     "MAX_SAMPLES",
     "KnotPolicy",
     "PPOGASolver",
@@ -337,6 +338,8 @@ def _load_policy(path: Path) -> KnotPolicy:
     for f in (zip_path, cfg_path, stats):
         if f.exists():
             digest.update(f.read_bytes())
+    # With the model: a solver's first solve must not time compiling the observation's kernels.
+    warm_up()
     return KnotPolicy(model, np.asarray(mean, float), np.asarray(var, float), clip_obs, eps,
                       n_control, n_bins, alpha, folder, env_id, env_kwargs, actor, algo,
                       digest.hexdigest()[:16])
@@ -383,6 +386,7 @@ class PPOSolver:
     local_temperature: float = 1.0
     policy: KnotPolicy = field(init=False, repr=False, compare=False)
     _scales: np.ndarray = field(init=False, repr=False, compare=False)
+    _n_local: int = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         temps = tuple(float(t) for t in np.atleast_1d(self.temperatures))
@@ -395,9 +399,12 @@ class PPOSolver:
             raise ValueError(f"local_fraction must be in [0, 1) and local_temperature >= 0, got "
                              f"{self.local_fraction!r} and {self.local_temperature!r}")
         object.__setattr__(self, "temperatures", temps)
-        n_first = self.samples - int(self.samples * self.local_fraction)
+        n_local = int(self.samples * self.local_fraction)
+        n_first = self.samples - n_local
         draws = n_first - 1 - (self.chord and n_first >= 2)
+        # Per row of round one: 0 for the mean action, then the temperatures in turn.
         object.__setattr__(self, "_scales", np.r_[0.0, np.resize(temps, draws)][:, None])
+        object.__setattr__(self, "_n_local", n_local)
         policy = load_policy(self.model_dir)
         if policy.env_id != "UavSplinePlace-v0":
             raise SolverUnavailable(
@@ -427,7 +434,7 @@ class PPOSolver:
             i = int(np.argmin(total))
             return float(total[i]), actions[i], cand[i]
 
-        n_local = int(self.samples * self.local_fraction)
+        n_local = self._n_local
         # Round one: the mean action (scale 0), then draws at the temperatures in turn.
         actions = policy.squash(mean + (self._scales * std)
                                 * rng.standard_normal((len(self._scales), mean.size)))

@@ -5,7 +5,7 @@ policy in ``DIR`` (training statistics frozen, no reward normalisation: the solv
 saved observation statistics) deterministically, its mean action, on each scenario and prints
 the same metrics as ``uav-spline compare``, with the chord-length baseline's J beside it.
 A ``UavSplinePlace-v0`` policy places the knots once (``--samples K`` scores ``K`` placements
-drawn from it instead, as the ``ppo`` method does); a ``UavSpline-v0`` policy is rolled out for
+from it instead, in the ``ppo`` method's two rounds); a ``UavSpline-v0`` policy is rolled out for
 its episode, as ``ppo-refine-env`` does. ``--csv FILE`` also writes the rows.
 """
 
@@ -58,7 +58,7 @@ def evaluate_policy(
                 raise InputError("--samples: a UavSpline-v0 policy is rolled out deterministically")
             solver = PPORefineEnvSolver(name=f"{policy.algo}-refine-env", model_dir=str(model_dir))
         else:
-            # Named as compare names them: the mean action is `ppo-greedy`, 48 draws `ppo`.
+            # Named as compare names them: the mean action is `ppo-greedy`, 48 samples `ppo`.
             name = {1: f"{policy.algo}-greedy", DEFAULT_SAMPLES: policy.algo}.get(
                 samples, f"{policy.algo}-{samples}-samples")
             solver = PPOSolver(name=name, model_dir=str(model_dir), samples=samples)

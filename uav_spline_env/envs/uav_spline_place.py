@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -20,6 +21,7 @@ from uav_spline_env.envs.scenario_source import (
     SPLINE_FEATURES,
     PreparedScenario,
     ScenarioLike,
+    prepare_problem,
 )
 from uav_spline_env.envs.uav_spline import (
     SplineEnvBase,
@@ -29,6 +31,7 @@ from uav_spline_env.envs.uav_spline import (
     step_reward,
 )
 from uav_spline_env.problem import Problem
+from uav_spline_env.world import Cylinder, Scenario
 
 __all__ = [
     "DEFAULT_ALPHA",
@@ -37,6 +40,7 @@ __all__ = [
     "knots_from_action",
     "observation",
     "observation_layout",
+    "warm_up",
 ]
 
 #: Default log-scale of the gap residuals: a gap can shrink or grow by up to ``e`` (before
@@ -163,6 +167,25 @@ def observation(entry: PreparedScenario, layout: dict[str, slice]) -> np.ndarray
     glob = global_features(entry.j0, entry.j0, entry.terms0)
     obs[layout["global"]] = [glob[0], *glob[2:]]  # log J/J0 is always 0 here: left out
     return np.clip(obs, -1.0, 1.0, out=obs)
+
+
+@functools.cache
+def warm_up() -> None:
+    """Compile the observation's and the action map's numba kernels now, or load them from
+    numba's cache, so that a learned solver's first solve does not time them (as
+    :func:`uav_spline_env.evaluation.warm_up` does for the core). Runs once per process."""
+    scenario = Scenario(
+        name="warm-up-observation",
+        bounds=((0.0, 200.0), (0.0, 200.0), (0.0, 50.0)),
+        start=(5.0, 5.0, 10.0),
+        goal=(195.0, 190.0, 20.0),
+        obstacles=(Cylinder((100.0, 95.0), 8.0, (0.0, 40.0)),),
+    )
+    t = np.linspace(0.0, 1.0, 24)[:, None]
+    problem = Problem(scenario, (1.0 - t) * scenario.start + t * np.asarray(scenario.goal))
+    entry = prepare_problem(problem)
+    observation(entry, observation_layout(problem.n_interior, N_BINS))
+    knots_from_action(problem, np.full((2, problem.n_interior + 1), 0.5))
 
 
 class UavSplinePlaceEnv(SplineEnvBase):
