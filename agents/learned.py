@@ -4,8 +4,8 @@
   of the problem, the saved ``VecNormalize`` statistics, the env's action map
   :func:`~uav_spline_env.envs.uav_spline_place.knots_from_action`); control points by the
   pinned least-squares fit. The policy is a Gaussian over placements: its mean, the
-  chord-length knots (action 0) and 30 draws from it (at 2 and 3 times its standard
-  deviation in turn) are scored in one batched fit-and-cost call, then 16 draws around the
+  chord-length knots (action 0) and 25 draws from it (at 2 and 3 times its standard
+  deviation in turn) are scored in one batched fit-and-cost call, then 13 draws around the
   best of them (at its standard deviation), and the lowest J is kept (sampling decoding, as
   learned routing heuristics do). ``ppo-greedy`` is the mean action alone.
 * ``ppo+refine`` — ``ppo``'s knots, then the curvature-aware refinement
@@ -53,6 +53,7 @@ from agents.refine import (
 )
 from agents.registry import SolverUnavailable
 from agents.solver import make_solution
+from uav_spline_env.bspline import Spline
 from uav_spline_env.config import SplineConfig
 from uav_spline_env.envs.scenario_source import N_BINS, PreparedScenario, prepare_problem
 from uav_spline_env.envs.uav_spline import UavSplineEnv
@@ -90,9 +91,10 @@ DEFAULT_REFINE_POLICY_DIR = Path(__file__).resolve().parent / "policies" / "ppo_
 #: File name of a training run's checkpoint, ``DIR/checkpoints/model_<steps>_steps.zip``.
 CHECKPOINT_NAME = re.compile(r"model_(\d+)_steps\.zip")
 
-#: Knot vectors ``ppo`` scores: the mean action, the chord-length knots and 30 draws, then
-#: 16 draws around the best of those.
-DEFAULT_SAMPLES = 48
+#: Knot vectors ``ppo`` scores: the mean action, the chord-length knots and 25 draws, then
+#: 13 draws around the best of those (40: as many as keep it at 1/50 of the GA's time with a
+#: margin, on 2 busy cores; 48 were 1-2 % better in J, see the README).
+DEFAULT_SAMPLES = 40
 #: Scales of the policy's standard deviation for those draws, taken in turn (half of them
 #: wider: chosen on the validation scenarios, see the README).
 DEFAULT_TEMPERATURES = (2.0, 3.0)
@@ -372,7 +374,7 @@ class PPOSolver:
         the chord fit is often within a few per cent of the GA, where the policy's draws
         scatter around it.
     local_fraction : float
-        Share of ``samples`` in the second round, in [0, 1) (default 1/3: 32 + 16 of 48).
+        Share of ``samples`` in the second round, in [0, 1) (default 1/3: 27 + 13 of 40).
     local_temperature : float
         Scale of the standard deviation in the second round, >= 0 (default 1).
     """
@@ -422,41 +424,48 @@ class PPOSolver:
         """Digest of the policy's files (see :class:`agents.solver.Solver`)."""
         return self.policy.fingerprint
 
-    def best_knots(self, problem: Problem, rng: np.random.Generator) -> tuple[np.ndarray, int]:
-        """The lowest-J of the policy's ``samples`` knot vectors, and how many were scored."""
+    def best_spline(self, problem: Problem, rng: np.random.Generator) -> tuple[Spline, int]:
+        """The lowest-J of the policy's ``samples`` placements (its pinned least-squares
+        spline), and how many were scored."""
         policy = self.policy
         entry, mean, std = policy.distribution(problem)
 
-        def score(actions: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-            """The lowest J of a batch of actions, with its action and knots."""
+        def score(actions: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+            """The lowest J of a batch of actions, with its action, knots and control points."""
             cand = knots_from_action(problem, actions, policy.alpha, base_knots=entry.chord_knots)
-            total = problem.cost_of_knots(cand)[0].total
-            i = int(np.argmin(total))
-            return float(total[i]), actions[i], cand[i]
+            res, c = problem.cost_of_knots(cand)
+            i = int(np.argmin(res.total))
+            return float(res.total[i]), actions[i], cand[i], c[i]
 
         n_local = self._n_local
         # Round one: the mean action (scale 0), then draws at the temperatures in turn.
         actions = policy.squash(mean + (self._scales * std)
                                 * rng.standard_normal((len(self._scales), mean.size)))
         if self.samples == 1:
-            return knots_from_action(problem, actions[0], policy.alpha,
-                                     base_knots=entry.chord_knots), 1
+            knots = knots_from_action(problem, actions[0], policy.alpha,
+                                      base_knots=entry.chord_knots)
+            return problem.spline_from_knots(knots), 1
         best = score(actions)
         if self.chord and self.samples - n_local >= 2 and entry.j0 < best[0]:
             # Action 0, the chord-length knots: scored already, for the observation (J0).
-            best = (entry.j0, np.zeros_like(mean), entry.chord_knots)
+            best = (entry.j0, np.zeros_like(mean), entry.chord_knots, entry.chord_control_points)
         if n_local:
             # Round two, around the best placement: the policy's draws land near a good
             # basin more often than in it (the README's decoding table).
             local = np.clip(best[1] + (self.local_temperature * std)
                             * rng.standard_normal((n_local, mean.size)), -1.0, 1.0)
             best = min(best, score(local), key=lambda r: r[0])
-        return best[2], self.samples
+        # The batch's own fit: refitting the winner would give the same control points.
+        return Spline(problem.full_knots(best[2]), best[3], problem.degree), self.samples
+
+    def best_knots(self, problem: Problem, rng: np.random.Generator) -> tuple[np.ndarray, int]:
+        """The interior knots of :meth:`best_spline`, and how many placements were scored."""
+        spline, scored = self.best_spline(problem, rng)
+        return spline.interior_knots, scored
 
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
-        knots, scored = self.best_knots(problem, np.random.default_rng(seed))
-        spline = problem.spline_from_knots(knots)
+        spline, scored = self.best_spline(problem, np.random.default_rng(seed))
         elapsed = time.perf_counter() - t0
         return make_solution(problem, self.name, spline, elapsed, scored, seed)
 
@@ -519,12 +528,11 @@ class PPORefineSolver(_PolicyGuided):
                 # More control points than the policy knows: chord knots, as chord+refine.
                 r = refine(level, level.spline_from_knots(level.chord_knots()), self.config)
                 return r, r.history, r.evaluations + 1
-            knots, scored = self.placer.best_knots(problem, np.random.default_rng(seed))
-            starts = [knots]
+            spline, scored = self.placer.best_spline(problem, np.random.default_rng(seed))
+            starts = [spline]
             if self.include_chord:
-                starts.append(problem.chord_knots())
-            results = [refine(problem, problem.spline_from_knots(k), self.config)
-                       for k in starts]
+                starts.append(problem.spline_from_knots(problem.chord_knots()))
+            results = [refine(problem, start, self.config) for start in starts]
             best = best_of(results)
             return best, best.history, scored + len(starts) - 1 + sum(r.evaluations
                                                                       for r in results)

@@ -64,7 +64,7 @@ def frontier(scenarios) -> None:
     solvers = {"ga": GASolver()}
     for g in (5, 10, 20, 50):
         solvers[f"ga, {g} generations"] = GASolver(config=GAConfig(generations=g))
-    for k in (1, 16, 48, 128):
+    for k in (1, 16, 40, 48, 128):
         solvers[f"ppo, {k} samples"] = PPOSolver(samples=k)
     for g in (2, 5, 10, 20):
         cfg = GAConfig(population=64, generations=g, stall_generations=g)

@@ -1,7 +1,7 @@
 """How ``ppo`` decodes the shipped policy: one round of draws against two, with and without
 the chord-length knots, at one temperature or two.
 
-Every variant scores the same number of knot vectors (48 by default) from the same policy,
+Every variant scores the same number of knot vectors (``ppo``'s 40 by default) from the same policy,
 on the validation scenarios (``paper_like`` seeds 5096-5127: train range, outside the bank,
 the set ``ppo``'s settings were chosen on) and the test split, each with several seeds. Per
 variant and set it prints the median over scenarios of J / J(ga) (the mean over seeds of

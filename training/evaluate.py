@@ -58,7 +58,7 @@ def evaluate_policy(
                 raise InputError("--samples: a UavSpline-v0 policy is rolled out deterministically")
             solver = PPORefineEnvSolver(name=f"{policy.algo}-refine-env", model_dir=str(model_dir))
         else:
-            # Named as compare names them: the mean action is `ppo-greedy`, 48 samples `ppo`.
+            # Named as compare names them: the mean action is `ppo-greedy`, 40 samples `ppo`.
             name = {1: f"{policy.algo}-greedy", DEFAULT_SAMPLES: policy.algo}.get(
                 samples, f"{policy.algo}-{samples}-samples")
             solver = PPOSolver(name=name, model_dir=str(model_dir), samples=samples)
