@@ -370,7 +370,8 @@ class PPOSolver:
         Scales of the policy's standard deviation, >= 0 (default
         :data:`DEFAULT_TEMPERATURES`).
     chord : bool
-        Score the chord-length knots as one of the samples (default True): on easy layouts
+        Score the chord-length knots as one of the samples when round one has room for them
+        beside the mean action (default True): on easy layouts
         the chord fit is often within a few per cent of the GA, where the policy's draws
         scatter around it.
     local_fraction : float
@@ -392,7 +393,10 @@ class PPOSolver:
 
     def __post_init__(self) -> None:
         temps = tuple(float(t) for t in np.atleast_1d(self.temperatures))
-        if not 1 <= int(self.samples) <= MAX_SAMPLES or not temps or not all(
+        if int(self.samples) != self.samples:
+            raise ValueError(f"samples must be an integer, got {self.samples!r}")
+        object.__setattr__(self, "samples", int(self.samples))
+        if not 1 <= self.samples <= MAX_SAMPLES or not temps or not all(
                 t >= 0 for t in temps):
             raise ValueError(f"samples must be in [1, {MAX_SAMPLES}] and temperatures a "
                              f"non-empty tuple of values >= 0, got {self.samples!r} and "
@@ -430,30 +434,32 @@ class PPOSolver:
         policy = self.policy
         entry, mean, std = policy.distribution(problem)
 
-        def score(actions: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-            """The lowest J of a batch of actions, with its action, knots and control points."""
+        def score(draws: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+            """The lowest J of a batch of draws, with its draw, knots and control points."""
+            actions = policy.squash(draws)
             cand = knots_from_action(problem, actions, policy.alpha, base_knots=entry.chord_knots)
             res, c = problem.cost_of_knots(cand)
             i = int(np.argmin(res.total))
-            return float(res.total[i]), actions[i], cand[i], c[i]
+            # Searched around next: PPO's action as the env clips it, SAC's draw before tanh.
+            centre = draws[i] if policy.algo == "sac" else actions[i]
+            return float(res.total[i]), centre, cand[i], c[i]
 
         n_local = self._n_local
         # Round one: the mean action (scale 0), then draws at the temperatures in turn.
-        actions = policy.squash(mean + (self._scales * std)
-                                * rng.standard_normal((len(self._scales), mean.size)))
+        draws = mean + (self._scales * std) * rng.standard_normal((len(self._scales), mean.size))
         if self.samples == 1:
-            knots = knots_from_action(problem, actions[0], policy.alpha,
+            knots = knots_from_action(problem, policy.squash(draws[0]), policy.alpha,
                                       base_knots=entry.chord_knots)
             return problem.spline_from_knots(knots), 1
-        best = score(actions)
+        best = score(draws)
         if self.chord and self.samples - n_local >= 2 and entry.j0 < best[0]:
             # Action 0, the chord-length knots: scored already, for the observation (J0).
             best = (entry.j0, np.zeros_like(mean), entry.chord_knots, entry.chord_control_points)
         if n_local:
             # Round two, around the best placement: the policy's draws land near a good
             # basin more often than in it (the README's decoding table).
-            local = np.clip(best[1] + (self.local_temperature * std)
-                            * rng.standard_normal((n_local, mean.size)), -1.0, 1.0)
+            local = best[1] + (self.local_temperature * std) * rng.standard_normal(
+                (n_local, mean.size))
             best = min(best, score(local), key=lambda r: r[0])
         # The batch's own fit: refitting the winner would give the same control points.
         return Spline(problem.full_knots(best[2]), best[3], problem.degree), self.samples

@@ -161,8 +161,11 @@ def main() -> None:
     if status:
         raise SystemExit(status)
     scenarios = {s.name: s for s in map(load_scenario, sorted(folder.glob("*.json")))}
+    methods = set(args.methods.split(","))
     with open(args.out / "compare" / "results.csv", newline="") as fh:
-        rows = list(csv.DictReader(fh))
+        # compare keeps the rows of an earlier run into the same folder: only this run's.
+        rows = [r for r in csv.DictReader(fh)
+                if r["scenario"] in scenarios and r["method"] in methods]
     print(f"\nindependent check of {len(rows)} solution files (scipy BSpline, 100,001 "
           "samples, brute-force exact distances)")
     by: dict[str, dict[str, dict]] = {}

@@ -6,9 +6,9 @@ on the validation scenarios (``paper_like`` seeds 5096-5127: train range, outsid
 the set ``ppo``'s settings were chosen on) and the test split, each with several seeds. Per
 variant and set it prints the median over scenarios of J / J(ga) (the mean over seeds of
 that median, and its range), the geometric mean of J / J(ga), and the median of
-time(ga) / time(variant) (the variant's fastest seed: warm, unlike a single solve in
-``compare``), all in the same run. ``--scenarios DIR`` adds a folder of scenario
-files.
+time(ga) / time(variant) (the variant's median over its seeds, warm, against the GA's one
+warm solve; a single solve in ``compare`` is slower), all in the same run.
+``--scenarios DIR`` adds a folder of scenario files.
 
 Run: ``python benchmarks/ppo_decoding.py [--seeds 8] [--n-test 24] [--scenarios DIR]``
 (2-4 minutes on 2 cores).
@@ -50,14 +50,14 @@ def run_set(name: str, problems: list[Problem], n_seeds: int, samples: int) -> N
     j_ga, t_ga = np.array(j_ga), np.array(t_ga)
     solvers = {k: PPOSolver(samples=samples, **v) for k, v in VARIANTS.items()}
     ratio = {k: np.empty((len(problems), n_seeds)) for k in solvers}
-    times = {k: np.empty(len(problems)) for k in solvers}
+    times = {k: np.empty((len(problems), n_seeds)) for k in solvers}
     for i, p in enumerate(problems):
         for k, s in solvers.items():
             for seed in range(n_seeds):
                 t0 = time.perf_counter()
                 knots, _ = s.best_knots(p, np.random.default_rng(seed))
                 dt = time.perf_counter() - t0
-                times[k][i] = dt if seed == 0 else min(times[k][i], dt)
+                times[k][i, seed] = dt
                 j = p.cost_of_knots(knots[None])[0].total[0]
                 ratio[k][i, seed] = j / j_ga[i]
     print(f"\n{name} ({len(problems)} scenarios, {n_seeds} seeds, {samples} knot vectors)")
@@ -67,7 +67,7 @@ def run_set(name: str, problems: list[Problem], n_seeds: int, samples: int) -> N
         med = np.median(ratio[k], axis=0)
         geo = float(np.exp(np.log(ratio[k]).mean()))
         print(f"{k:46s} {med.mean():14.3f} {med.min():6.3f}-{med.max():6.3f} {geo:9.3f} "
-              f"{np.median(t_ga / times[k]):7.1f}")
+              f"{np.median(t_ga / np.median(times[k], axis=1)):7.1f}")
 
 
 def main() -> None:

@@ -488,7 +488,7 @@ def rescale_gaps(gaps: np.ndarray, scale: np.ndarray, min_gap: float) -> np.ndar
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _pairwise_sum(x):
     """``x.sum()`` exactly as numpy adds a contiguous row: unrolled by 8 up to 128 values,
     halved (at a multiple of 8) above."""
@@ -516,6 +516,12 @@ def _pairwise_sum(x):
 
 
 @njit(cache=True)
+def _fmax(a, b):
+    """``np.fmax(a, b)``: the other value where one is NaN, as the repair's accumulate does."""
+    return b if (b > a or a != a) else a
+
+
+@njit(cache=True, error_model="numpy")
 def _rescale_gaps(gaps, scale, min_gap, out):
     P, n = scale.shape
     q = n - 1
@@ -530,7 +536,7 @@ def _rescale_gaps(gaps, scale, min_gap, out):
         for i in range(q):
             acc += g[i] / total  # positive spans: increasing, so repair needs no sort
             off = min_gap * (i + 1.0)
-            run = max(run, acc - off)
+            run = _fmax(run, acc - off)
             out[p, i] = min(max(run, 0.0), hi) + off
 
 

@@ -97,10 +97,12 @@ def test_second_round_searches_around_the_first_rounds_best(test_problems, monke
 
 
 def test_decoding_settings_are_checked():
-    for bad in (dict(samples=0), dict(temperatures=()), dict(temperatures=(-1.0,)),
-                dict(local_fraction=1.0), dict(local_temperature=-0.5)):
+    for bad in (dict(samples=0), dict(samples=40.5), dict(temperatures=()),
+                dict(temperatures=(-1.0,)), dict(local_fraction=1.0),
+                dict(local_temperature=-0.5)):
         with pytest.raises(ValueError):
             PPOSolver(**bad)
+    assert PPOSolver(samples=40.0).samples == 40
 
 
 def test_policy_is_deterministic_and_knots_valid(test_problems):

@@ -125,7 +125,7 @@ def _bin_table(u: np.ndarray, n_bins: int) -> np.ndarray:
     return table
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _fill_bins(b, table):
     """Each bin's indices in increasing order (a stable sort by bin)."""
     fill = np.zeros(len(table), dtype=np.intp)
@@ -146,7 +146,7 @@ def _turning_angles(points: np.ndarray) -> np.ndarray:
     return a
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _turn_cosines(points, cos, ok):
     """Cosine of the turn at each inner vertex (clipped to [-1, 1]) and whether both of its
     segments are longer than 1e-12 m; a zero-length segment's direction counts as 0."""
@@ -163,7 +163,7 @@ def _turn_cosines(points, cos, ok):
             e[i, 0], e[i, 1], e[i, 2] = dx / n, dy / n, dz / n
     for i in range(W - 2):
         c = e[i, 0] * e[i + 1, 0] + e[i, 1] * e[i + 1, 1] + e[i, 2] * e[i + 1, 2]
-        cos[i] = min(max(c, -1.0), 1.0)
+        cos[i] = _min(_max(c, -1.0), 1.0)  # np.clip: NaN stays NaN
         ok[i] = long[i] and long[i + 1]
 
 
@@ -202,6 +202,18 @@ def path_features(
 
 
 @njit(cache=True)
+def _max(a, b):
+    """``np.maximum(a, b)``: NaN wins, as numpy's does."""
+    return a if (a >= b or a != a) else b
+
+
+@njit(cache=True)
+def _min(a, b):
+    """``np.minimum(a, b)``: NaN wins, as numpy's does."""
+    return a if (a <= b or a != a) else b
+
+
+@njit(cache=True, error_model="numpy")
 def _raw_path_bins(u, wp, turn_value, su, turn, counts, pts):
     """Per-bin largest ``turn_value`` and waypoint count (``_bin_index`` bins of ``u``), and
     the polyline at ``su`` exactly as ``np.interp`` over the points where ``u`` increases."""
@@ -209,7 +221,7 @@ def _raw_path_bins(u, wp, turn_value, su, turn, counts, pts):
     for i in range(len(u)):
         k = min(int(u[i] * n_bins), n_bins - 1)
         counts[k] += 1.0
-        turn[k] = max(turn[k], turn_value[i])
+        turn[k] = _max(turn[k], turn_value[i])
     keep = np.empty(len(u), dtype=np.intp)
     n = 0
     for i in range(len(u)):
@@ -291,7 +303,7 @@ def gap_features(
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _gap_bins(knots, params, sample_params, turn, raw, kappa, clear, residual, out):
     """Largest (turn, kappa, residual) and least (raw, clear) value per knot gap, into
     ``out``'s columns: waypoint values by ``params``, sample values by ``sample_params``."""
@@ -299,13 +311,13 @@ def _gap_bins(knots, params, sample_params, turn, raw, kappa, clear, residual, o
     gs = np.searchsorted(knots, sample_params, side="right")
     for i in range(len(params)):
         g = gw[i]
-        out[g, 0] = max(out[g, 0], turn[i])
-        out[g, 1] = min(out[g, 1], raw[i])
-        out[g, 4] = max(out[g, 4], residual[i])
+        out[g, 0] = _max(out[g, 0], turn[i])
+        out[g, 1] = _min(out[g, 1], raw[i])
+        out[g, 4] = _max(out[g, 4], residual[i])
     for i in range(len(sample_params)):
         g = gs[i]
-        out[g, 2] = max(out[g, 2], kappa[i])
-        out[g, 3] = min(out[g, 3], clear[i])
+        out[g, 2] = _max(out[g, 2], kappa[i])
+        out[g, 3] = _min(out[g, 3], clear[i])
 
 
 class SplineFeaturizer:
