@@ -13,7 +13,7 @@ from uav_spline_env.metrics import Metrics, compute_metrics
 from uav_spline_env.problem import Problem
 from uav_spline_env.world import Box, Cylinder, Scenario
 
-__all__ = ["Evaluation", "evaluate", "warm_up"]
+__all__ = ["Evaluation", "evaluate", "warm_up", "warm_up_problem"]
 
 
 @dataclass(frozen=True)
@@ -52,14 +52,9 @@ def evaluate(problem: Problem, spline: Spline) -> Evaluation:
     return Evaluation(total=float(res.total[0]), terms=terms, metrics=metrics)
 
 
-@functools.cache
-def warm_up() -> None:
-    """Compile the core's numba kernels now, or load them from numba's on-disk cache.
-
-    A kernel compiles on its first call (5-10 s once per machine) and later loads from the
-    cache (a fraction of a second per process). Code that times solvers calls this first, so
-    that no compute time includes either. Runs once per process; later calls return at once.
-    """
+def warm_up_problem() -> Problem:
+    """A small problem (two obstacles, a straight 12-waypoint track) that reaches every
+    compiled kernel once: what the warm-ups run on."""
     scenario = Scenario(
         name="warm-up",
         bounds=((0.0, 100.0), (0.0, 100.0), (0.0, 50.0)),
@@ -71,7 +66,18 @@ def warm_up() -> None:
         ),
     )
     t = np.linspace(0.0, 1.0, 12)[:, None]
-    problem = Problem(scenario, (1.0 - t) * scenario.start + t * np.asarray(scenario.goal))
+    return Problem(scenario, (1.0 - t) * scenario.start + t * np.asarray(scenario.goal))
+
+
+@functools.cache
+def warm_up() -> None:
+    """Compile the core's numba kernels now, or load them from numba's on-disk cache.
+
+    A kernel compiles on its first call (5-10 s once per machine) and later loads from the
+    cache (a fraction of a second per process). Code that times solvers calls this first, so
+    that no compute time includes either. Runs once per process; later calls return at once.
+    """
+    problem = warm_up_problem()
     _, c = problem.cost_of_knots(problem.chord_knots())  # batched fit and cost
     spline = Spline(problem.full_knots(problem.chord_knots()), c[0], problem.degree)
     problem.band.distance_and_gradient(problem.waypoints)

@@ -45,18 +45,10 @@ def test_elitism_best_never_gets_worse(problem):
     assert res.costs[0] == res.best_cost and np.all(np.diff(res.costs) >= 0)
 
 
-def test_population_scored_in_one_call_per_generation(problem, monkeypatch):
-    calls = []
-    original = Problem.cost_of_knots
-
-    def spy(self, interior):
-        calls.append(np.shape(interior))
-        return original(self, interior)
-
-    monkeypatch.setattr(Problem, "cost_of_knots", spy)
+def test_population_scored_in_one_call_per_generation(problem, cost_batches):
     cfg = GAConfig(population=16, generations=6, stall_generations=100, converged_window=100)
     res = run_ga(problem, cfg, 0)
-    assert calls == [(16, problem.n_interior)] * 6
+    assert [b.shape for b in cost_batches] == [(16, problem.n_interior)] * 6
     assert res.evaluations == 16 * 6
 
 

@@ -68,22 +68,14 @@ def test_sampling_never_loses_to_the_chord_knots(test_problems):
     assert no_chord.best_knots(test_problems[0], np.random.default_rng(0))[1] == 2
 
 
-def test_second_round_searches_around_the_first_rounds_best(test_problems, monkeypatch):
+def test_second_round_searches_around_the_first_rounds_best(test_problems, cost_batches):
     solver = PPOSolver(samples=48)
     p = test_problems[0]
-    batches = []
-    original = Problem.cost_of_knots
-
-    def record(self, interior):
-        batches.append(np.array(interior))
-        return original(self, interior)
-
-    monkeypatch.setattr(Problem, "cost_of_knots", record)
     knots, scored = solver.best_knots(p, np.random.default_rng(5))
+    batches = list(cost_batches)  # the solver's own calls, before the checks below add any
     # 32 in round one (the mean, the chord knots scored for the observation, 30 draws), 16 in
     # round two; the result is the lowest J of both rounds and the chord knots.
     assert [len(b) for b in batches] == [31, 16] and scored == 48
-    monkeypatch.undo()
     j = [p.cost_of_knots(b)[0].total for b in batches]
     j_chord = p.cost_of_knots(p.chord_knots()[None])[0].total[0]
     j_best = p.cost_of_knots(knots[None])[0].total[0]

@@ -30,8 +30,8 @@ from uav_spline_env.envs.uav_spline import (
     global_features,
     step_reward,
 )
+from uav_spline_env.evaluation import warm_up_problem
 from uav_spline_env.problem import Problem
-from uav_spline_env.world import Cylinder, Scenario
 
 __all__ = [
     "DEFAULT_ALPHA",
@@ -174,15 +174,7 @@ def warm_up() -> None:
     """Compile the observation's and the action map's numba kernels now, or load them from
     numba's cache, so that a learned solver's first solve does not time them (as
     :func:`uav_spline_env.evaluation.warm_up` does for the core). Runs once per process."""
-    scenario = Scenario(
-        name="warm-up-observation",
-        bounds=((0.0, 200.0), (0.0, 200.0), (0.0, 50.0)),
-        start=(5.0, 5.0, 10.0),
-        goal=(195.0, 190.0, 20.0),
-        obstacles=(Cylinder((100.0, 95.0), 8.0, (0.0, 40.0)),),
-    )
-    t = np.linspace(0.0, 1.0, 24)[:, None]
-    problem = Problem(scenario, (1.0 - t) * scenario.start + t * np.asarray(scenario.goal))
+    problem = warm_up_problem()
     entry = prepare_problem(problem)
     observation(entry, observation_layout(problem.n_interior, N_BINS))
     knots_from_action(problem, np.full((2, problem.n_interior + 1), 0.5))
