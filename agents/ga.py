@@ -457,8 +457,10 @@ class GARefineSolver:
        fit (which collides and pulls the GA toward clustered knots).
     4. If nothing is safe, the whole search is repeated with more control points
        (:func:`agents.refine.escalation`; the returned spline then has more than
-       ``problem.n_control``). If nothing is safe in the end, the best result is
-       returned and reported as colliding.
+       ``problem.n_control``). If no level is safe, the levels are refined once more from
+       the planner's collision-free track (:func:`agents.refine.planner_track`: a track given
+       in the scenario file may run through obstacles). If nothing is safe in the end, the
+       best result is returned and reported as colliding.
 
     Parameters
     ----------
@@ -534,7 +536,7 @@ class GARefineSolver:
         rng = np.random.default_rng(seed)
         best, history, evaluations = escalate(
             problem, lambda level: self._solve_at(level, rng), self.growth, self.max_growth,
-            self.name
+            self.name, fallback=self.refine
         )
         elapsed = time.perf_counter() - t0
         return make_solution(problem, self.name, best.spline, elapsed, evaluations, seed, history)

@@ -12,7 +12,8 @@
   (:func:`agents.refine.refine`). As in
   ``ga+refine``, the chord-length knots are refined too and the better result kept (safe
   first), and if neither is safe the problem escalates to more control points with chord
-  knots (the policy is trained for a fixed count).
+  knots (the policy is trained for a fixed count), then falls back on the planner's track
+  (as ``ga+refine``: :func:`agents.refine.escalate`).
 * ``ppo+ga`` — "PPO-guided knot search": ``ppo``'s knots seed a short GA (10 % of the
   default budget: population 64, 10 generations).
 * ``ppo-refine-env`` — a closed-loop policy trained on ``UavSpline-v0``: from the chord-length
@@ -544,7 +545,7 @@ class PPORefineSolver(_PolicyGuided):
                                                                       for r in results)
 
         best, history, evaluations = escalate(problem, attempt, self.growth, self.max_growth,
-                                              self.name)
+                                              self.name, fallback=self.config)
         elapsed = time.perf_counter() - t0
         return make_solution(problem, self.name, best.spline, elapsed, evaluations, seed,
                              history)

@@ -44,6 +44,7 @@ from agents.solver import make_solution
 from uav_spline_env.bspline import Spline
 from uav_spline_env.cost import cost_and_gradient, gradient_bases
 from uav_spline_env.evaluation import evaluate
+from uav_spline_env.planner import PlanningError, densify, raw_waypoints
 from uav_spline_env.problem import Problem
 from uav_spline_env.solution import Solution
 
@@ -58,6 +59,7 @@ __all__ = [
     "better",
     "escalate",
     "escalation",
+    "planner_track",
     "refine",
     "violating_samples",
 ]
@@ -371,8 +373,15 @@ def escalate(
     growth: float,
     max_growth: int,
     name: str,
+    fallback: RefineConfig | None = None,
 ) -> Attempt:
     """Run ``attempt`` on each :func:`escalation` level until one is safe.
+
+    With ``fallback``, when no level is safe, the levels are tried once more from the
+    planner's collision-free track instead (:func:`planner_track`): its chord-length fit with
+    as many control points, refined (with ``fallback``) on J of the problem's own track. A
+    track given in the scenario file may run through obstacles, where no curve that follows
+    it is safe; a safe curve that leaves it is preferred, as everywhere (:func:`better`).
 
     Parameters
     ----------
@@ -384,6 +393,8 @@ def escalate(
         As for :func:`escalation`.
     name : str
         Method name, for the warning when no level gives a safe curve.
+    fallback : RefineConfig, optional
+        Refinement of the planner-track starts (default None: no fallback).
 
     Returns
     -------
@@ -401,10 +412,42 @@ def escalate(
         if res.safe:
             break
     assert chosen is not None
+    track = None
+    if not chosen[0].safe and fallback is not None:
+        track = planner_track(problem, round(problem.n_control * growth**max_growth))
+    for level in escalation(track, growth, max_growth) if track is not None else ():
+        res = refine(problem.with_n_control(level.n_control),
+                     level.spline_from_knots(level.chord_knots()), fallback)
+        evaluations += res.evaluations + 1
+        if better(res, chosen[0]):
+            chosen = (res, res.history, res.evaluations + 1)
+        if res.safe:
+            logger.info("%s on %s: safe from the planner's track with %d control points", name,
+                        problem.scenario.name, level.n_control)
+            break
     if not chosen[0].safe:
         logger.warning("%s on %s: no safe (collision-free, in-bounds, cusp-free) curve found", name,
                        problem.scenario.name)
     return chosen[0], chosen[1], evaluations
+
+
+def planner_track(problem: Problem, n_control: int) -> Problem | None:
+    """The problem on the planner's collision-free track, dense enough for ``n_control``.
+
+    The scenario's own planned track (:func:`~uav_spline_env.planner.raw_waypoints` without
+    the file's waypoints), split into at least ``2 * n_control`` equal-length pieces so that a
+    least-squares fit with up to ``n_control`` control points follows it closely; same spline
+    and cost settings. None when the planner finds no track.
+    """
+    scenario = replace(problem.scenario, waypoints=None)
+    try:
+        track = raw_waypoints(scenario)
+        length = float(np.linalg.norm(np.diff(track, axis=0), axis=1).sum())
+        track = densify(track, max(length, 1e-9) / (2 * max(n_control, 1)))
+    except PlanningError as exc:
+        logger.info("%s: no planner track to fall back on (%s)", scenario.name, exc)
+        return None
+    return Problem(scenario, track, problem.spline, problem.cost_config)
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,9 @@ from agents.refine import (
     ESCALATION_STEPS,
     ChordRefineSolver,
     RefineConfig,
+    escalate,
     escalation,
+    planner_track,
     refine,
     violating_samples,
 )
@@ -158,3 +160,32 @@ def test_default_escalation_finds_a_safe_curve_through_a_tight_slalom():
     assert sol.history[-1] == pytest.approx(sol.evaluation.total, rel=1e-12)
     assert ChordRefineSolver(max_growth=1).solve(problem, seed=0).evaluation.collision_free \
         is False
+
+
+def test_unsafe_levels_fall_back_on_the_planner_track():
+    # The file's track runs through a tower; a refinement that cannot move the curve leaves
+    # every level unsafe, and the fallback starts from the planner's track around it.
+    sc = Scenario("through", ((0, 1000), (0, 1000), (0, 200)), (50, 500, 100), (950, 500, 100),
+                  5.0, (Cylinder((500.0, 500.0), 100.0, (0.0, 200.0)),),
+                  waypoints=((50, 500, 100), (500, 500, 100), (950, 500, 100)))
+    problem = Problem.from_scenario(sc)
+    frozen = RefineConfig(local_iter=0, max_iter=1, max_retries=0)
+
+    def attempt(level):
+        res = refine(level, level.spline_from_knots(level.chord_knots()), frozen)
+        return res, res.history, res.evaluations
+
+    unsafe, _, used = escalate(problem, attempt, ESCALATION_GROWTH, 1, "test")
+    assert not unsafe.safe
+    res, history, evaluations = escalate(problem, attempt, ESCALATION_GROWTH, 1, "test",
+                                         fallback=RefineConfig())
+    assert res.safe and evaluations > used and history[-1] == res.cost
+    metrics = evaluate(problem.with_n_control(res.spline.n_control), res.spline).metrics
+    assert metrics.collision_free and metrics.min_clearance_m >= sc.buffer
+
+
+def test_planner_track_is_dense_and_clear(problem):
+    track = planner_track(problem, 40)
+    assert track is not None and len(track.waypoints) >= 80
+    assert track.spline == problem.spline and track.cost_config == problem.cost_config
+    assert track.scenario.field.distances(track.waypoints).min() >= problem.scenario.buffer
