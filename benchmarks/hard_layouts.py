@@ -6,7 +6,8 @@ poles, a small airspace with a descent, a 5 km corridor slalom and an empty airs
 ``uav-spline compare`` on them, then re-checks every solution file independently of the
 compiled paths that produced it: the curve from scipy's ``BSpline`` at 100,001 parameters,
 clearance from the numpy brute-force distances (``ObstacleField``), length and curvature from
-those samples. Prints per method the collision-free count, the check's disagreements, and for
+those samples, the clearance's minimum and the curvature's maximum zoomed into around the
+most extreme samples. Prints per method the collision-free count, the check's disagreements, and for
 ``ppo`` the median J and time ratios to ``ga``.
 
 ``--scenarios DIR`` runs the same on a folder of scenario files instead, e.g. the 38 files an
@@ -110,6 +111,22 @@ def layouts() -> list[Scenario]:
     ]
 
 
+def _zoomed(fn, u: np.ndarray, values: np.ndarray, peaks: int = 8, rounds: int = 4) -> float:
+    """Largest ``fn`` along ``u``: the ``peaks`` largest samples, each zoomed into
+    ``rounds`` times on 201 points between its neighbours (a kink or a sub-millimetre hook
+    falls between uniform samples)."""
+    best = float(values.max())
+    for i in np.argsort(values)[-peaks:]:
+        lo, hi = u[max(i - 1, 0)], u[min(i + 1, len(u) - 1)]
+        for _ in range(rounds):
+            t = np.linspace(lo, hi, 201)
+            v = fn(t)
+            j = int(np.argmax(v))
+            best = max(best, float(v[j]))
+            lo, hi = t[max(j - 1, 0)], t[min(j + 1, len(t) - 1)]
+    return best
+
+
 def check(scenario: Scenario, path: Path) -> list[str]:
     """Disagreements between a solution file's metrics and a recomputation from its curve."""
     sol = read_solution(path)
@@ -118,9 +135,17 @@ def check(scenario: Scenario, path: Path) -> list[str]:
     u = np.linspace(0.0, 1.0, 100_001)
     x = curve(u)
     length = float(np.linalg.norm(np.diff(x, axis=0), axis=1).sum())
-    d1, d2 = curve(u, 1), curve(u, 2)
-    kappa = np.linalg.norm(np.cross(d1, d2), axis=1) / np.linalg.norm(d1, axis=1) ** 3
-    clearance = (float(scenario.field.distances(x).min()) if scenario.obstacles else np.inf)
+    d1 = curve(u, 1)
+
+    def curvature(t: np.ndarray) -> np.ndarray:
+        v, a = curve(t, 1), curve(t, 2)
+        return np.linalg.norm(np.cross(v, a), axis=1) / np.linalg.norm(v, axis=1) ** 3
+
+    def depth(t: np.ndarray) -> np.ndarray:
+        return -scenario.field.distances(curve(t)).min(axis=1)
+
+    kappa_max = _zoomed(curvature, u, curvature(u))
+    clearance = -_zoomed(depth, u, depth(u)) if scenario.obstacles else np.inf
     # A stop-and-reverse along a line has C' x C'' = 0: seen instead as the tangent turning
     # by more than 90 degrees from one sample to the next.
     reverses = bool((np.einsum("ij,ij->i", d1[:-1], d1[1:]) < 0.0).any())
@@ -133,8 +158,8 @@ def check(scenario: Scenario, path: Path) -> list[str]:
         if m.max_curvature_per_m < 1.0:
             problems.append(f"reverses, but max curvature {m.max_curvature_per_m:.5g}")
     # 2 %, or 1e-6 1/m for a straight curve (rounding noise: a 1000 km radius).
-    elif abs(m.max_curvature_per_m - kappa.max()) > 0.02 * kappa.max() + 1e-6:
-        problems.append(f"max curvature {m.max_curvature_per_m:.5g} vs {kappa.max():.5g}")
+    elif abs(m.max_curvature_per_m - kappa_max) > 0.02 * kappa_max + 1e-6:
+        problems.append(f"max curvature {m.max_curvature_per_m:.5g} vs {kappa_max:.5g}")
     if np.isfinite(clearance) and abs(m.min_clearance_m - clearance) > 0.05:
         problems.append(f"min clearance {m.min_clearance_m:.3f} vs {clearance:.3f}")
     if m.collision_free != (clearance >= scenario.buffer):
