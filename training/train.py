@@ -376,7 +376,9 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     norm_gamma = norm_kwargs.pop("gamma", 0.99)
     gamma = float(hp.get("gamma", norm_gamma))
 
-    venv = _make_envs(cfg, hp, "train", cfg.n_envs, cfg.seed)
+    # The training bank: the split its env_kwargs name ("train-mixed"), else "train".
+    venv = _make_envs(cfg, hp, hp.get("env_kwargs", {}).get("split", "train"), cfg.n_envs,
+                      cfg.seed)
     eval_env = _make_envs(cfg, hp, "test", 1, cfg.seed + 10_000)
     eval_env = VecNormalize(
         eval_env,

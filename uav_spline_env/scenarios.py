@@ -12,35 +12,45 @@ start ``(0, 0, 20)``, goal ``(2000, 1800, 200)``, buffer 5 m. All obstacles stan
   ``"default"`` (both).
 * :func:`scenario_sources` — what a scenarios argument names: a folder, a file or a suite
   (one rule for ``uav-spline compare --scenarios`` and the envs' ``scenarios=``).
+* :func:`mixed_layout` — layouts of mixed kinds outside the paper's airspace: their own
+  airspace (100 m to 5 km across), start, goal, buffer, obstacles (floating ones too) and,
+  in about a third, their own waypoint track; deterministic per seed.
 * :data:`TRAIN_SEEDS` / :data:`TEST_SEEDS` / :data:`SPLITS` / :func:`bank` — RL policies train on
   ``paper_like(seed)`` for seeds in ``TRAIN_SEEDS`` (1000-8999) and are evaluated on
-  ``TEST_SEEDS`` (9000-9999). ``paper5`` uses seeds 1-5, disjoint from both.
+  ``TEST_SEEDS`` (9000-9999). ``paper5`` uses seeds 1-5, disjoint from both. The
+  ``"train-mixed"`` split alternates ``paper_like`` training seeds with ``mixed_layout`` seeds
+  of :data:`MIXED_SEEDS`.
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from uav_spline_env.io import ScenarioError, load_scenario, save_scenario
+from uav_spline_env.planner import PlanningError, raw_waypoints
 from uav_spline_env.world import Box, Cylinder, Obstacle, ObstacleField, Scenario
 
 __all__ = [
     "BOUNDS",
     "BUFFER",
     "GOAL",
+    "MIXED_SEEDS",
     "SPLITS",
     "START",
     "SUITES",
     "TEST_SEEDS",
     "TRAIN_SEEDS",
     "bank",
+    "bank_scenario",
     "city_grid",
     "default_suite",
+    "mixed_layout",
     "paper_like",
+    "random_layout",
     "scenario_sources",
     "suite",
     "tower_field",
@@ -64,8 +74,16 @@ ENDPOINT_MARGIN = 30.0
 
 TRAIN_SEEDS = range(1000, 9000)
 TEST_SEEDS = range(9000, 10000)
-#: The RL splits by name.
-SPLITS = {"train": TRAIN_SEEDS, "test": TEST_SEEDS}
+#: Seeds of :func:`mixed_layout` in the ``"train-mixed"`` split.
+MIXED_SEEDS = range(100_000, 108_000)
+#: The RL splits by name: bank keys, a ``paper_like`` seed or ``("mixed", seed)``
+#: (:func:`bank_scenario`).
+SPLITS: dict[str, Sequence[int | tuple[str, int]]] = {
+    "train": TRAIN_SEEDS,
+    "test": TEST_SEEDS,
+    "train-mixed": tuple(key for pair in zip(TRAIN_SEEDS, MIXED_SEEDS, strict=True)
+                         for key in (pair[0], ("mixed", pair[1]))),
+}
 PAPER5_SEEDS = range(1, 6)
 
 # paper_like parameters (metres unless noted).
@@ -174,6 +192,81 @@ def paper_like(seed: int, n_obstacles: int | None = None) -> Scenario:
             raise RuntimeError(f"paper_like({seed}): could not place obstacle {i}")
     logger.debug("paper_like(%d): %d obstacles", seed, len(obstacles))
     return _scenario(f"paper-like-{seed:02d}", obstacles)
+
+
+def _inner_point(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray,
+                 margin: float) -> tuple[float, float, float]:
+    """A point at least ``margin`` inside the bounds (per axis, capped at a quarter of it)."""
+    m = np.minimum(margin, (hi - lo) / 4)
+    return tuple(float(v) for v in rng.uniform(lo + m, hi - m))
+
+
+def _mixed_obstacle(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray) -> Obstacle:
+    """A cylinder or box sized relative to the airspace, full-height or floating."""
+    size = hi - lo
+    z0 = float(lo[2] + (0.0 if rng.random() < 0.7 else rng.uniform(0, 0.6) * size[2]))
+    z1 = float(rng.uniform(z0 + 0.1 * size[2], hi[2] + 0.2 * size[2]))
+    scale = min(size[0], size[1]) * float(np.exp(rng.uniform(np.log(0.005), np.log(0.15))))
+    if rng.random() < 0.5:
+        c = rng.uniform(lo[:2], hi[:2])
+        return Cylinder(center=(float(c[0]), float(c[1])), radius=float(scale), z=(z0, z1))
+    c = rng.uniform(lo[:2], hi[:2])
+    half = scale * rng.uniform(0.3, 1.5, 2)
+    return Box(min=(float(c[0] - half[0]), float(c[1] - half[1]), z0),
+               max=(float(c[0] + half[0]), float(c[1] + half[1]), z1))
+
+
+def random_layout(name: str, rng: np.random.Generator) -> Scenario:
+    """A layout of a random kind, drawn from ``rng`` (see :func:`mixed_layout`).
+
+    The airspace is 100 m to 5 km across (log-uniform per axis) and 30 to 600 m tall, in 30 %
+    of cases away from the origin; start and goal anywhere inside (5 % of the smaller side
+    from the walls); buffer 0, 2, 5 (twice as likely), 10 or 20 m; up to 40 cylinders and boxes
+    from 0.5 % to 15 % of the smaller side, 70 % standing on the floor, the rest floating, any
+    of them possibly taller than the airspace; an obstacle within ``buffer + 1`` m of start or
+    goal is dropped. In 35 % of cases the scenario gives its own track (start, up to 18 points
+    anywhere inside, goal), which may cross obstacles; otherwise a layout the planner cannot
+    solve is drawn again.
+    """
+    while True:
+        xy = np.exp(rng.uniform(np.log(100.0), np.log(5000.0), 2))
+        height = float(np.exp(rng.uniform(np.log(30.0), np.log(600.0))))
+        lo, hi = np.zeros(3), np.array([xy[0], xy[1], height])
+        if rng.random() < 0.3:
+            shift = rng.uniform(-5000, 5000, 3) * np.array([1, 1, 0.1])
+            lo, hi = lo + shift, hi + shift
+        buffer = float(rng.choice([0.0, 2.0, 5.0, 5.0, 10.0, 20.0]))
+        margin = 0.05 * float(min(xy))
+        start, goal = _inner_point(rng, lo, hi, margin), _inner_point(rng, lo, hi, margin)
+        bounds = tuple((float(a), float(b)) for a, b in zip(lo, hi, strict=True))
+        ends = np.array([start, goal])
+        obstacles = []
+        for _ in range(int(rng.integers(0, 41))):
+            o = _mixed_obstacle(rng, lo, hi)
+            if ObstacleField([o]).distances(ends).min() >= buffer + 1.0:
+                obstacles.append(o)
+        waypoints = None
+        if rng.random() < 0.35:
+            inner = [_inner_point(rng, lo, hi, margin) for _ in range(int(rng.integers(0, 19)))]
+            waypoints = (start, *inner, goal)
+        scenario = Scenario(name, bounds, start, goal, buffer, tuple(obstacles), waypoints)
+        if waypoints is not None:
+            return scenario
+        try:
+            raw_waypoints(scenario)
+        except PlanningError:  # no path through this layout: draw another
+            continue
+        return scenario
+
+
+def mixed_layout(seed: int) -> Scenario:
+    """A layout of a random kind outside the paper's airspace, deterministic per ``seed``.
+
+    What :func:`random_layout` draws from ``numpy.random.default_rng(seed)``, named
+    ``mixed-<seed>``: airspaces from 100 m to 5 km across, buffers from 0 to 20 m, floating
+    obstacles, given waypoint tracks. Drawing one plans it (cached, like every plan).
+    """
+    return random_layout(f"mixed-{seed}", np.random.default_rng(seed))
 
 
 def city_grid() -> Scenario:
@@ -363,22 +456,35 @@ def scenario_sources(spec: str | Path, label: str = "scenarios") -> list[tuple[S
     return pairs
 
 
+def bank_scenario(key: int | tuple[str, int]) -> Scenario:
+    """The scenario of a bank key: ``paper_like(key)``, or ``mixed_layout(seed)`` for
+    ``("mixed", seed)``."""
+    if isinstance(key, tuple):
+        kind, seed = key
+        if kind != "mixed":
+            raise ValueError(f"bank key: unknown kind {kind!r} (valid: mixed)")
+        return mixed_layout(int(seed))
+    return paper_like(int(key))
+
+
 def bank(split: str, n: int) -> list[Scenario]:
-    """The first ``n`` scenarios of an RL split: ``paper_like(seed)`` over its seeds in order.
+    """The first ``n`` scenarios of an RL split, in order.
 
     Parameters
     ----------
-    split : {"train", "test"}
-        ``"train"`` uses :data:`TRAIN_SEEDS`, ``"test"`` :data:`TEST_SEEDS`.
+    split : {"train", "test", "train-mixed"}
+        ``"train"`` is ``paper_like`` over :data:`TRAIN_SEEDS`, ``"test"`` over
+        :data:`TEST_SEEDS`; ``"train-mixed"`` alternates ``paper_like(TRAIN_SEEDS[i])`` and
+        ``mixed_layout(MIXED_SEEDS[i])``.
     n : int
-        How many, ``0 <= n <= len(seeds)``.
+        How many, ``0 <= n <= len(SPLITS[split])``.
     """
-    seeds = SPLITS.get(split)
-    if seeds is None:
-        raise ValueError(f"bank: unknown split {split!r} (valid: test, train)")
-    if not 0 <= n <= len(seeds):
-        raise ValueError(f"bank: n must be in 0..{len(seeds)} for split {split!r}, got {n}")
-    return [paper_like(seed) for seed in seeds[:n]]
+    keys = SPLITS.get(split)
+    if keys is None:
+        raise ValueError(f"bank: unknown split {split!r} (valid: {', '.join(sorted(SPLITS))})")
+    if not 0 <= n <= len(keys):
+        raise ValueError(f"bank: n must be in 0..{len(keys)} for split {split!r}, got {n}")
+    return [bank_scenario(key) for key in keys[:n]]
 
 
 def write_suite(name: str, out_dir: str | Path) -> list[Path]:

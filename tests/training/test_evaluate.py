@@ -77,7 +77,7 @@ def test_evaluate_names_its_rows_as_compare_does_and_refuses_typos(tmp_path, cap
         "bounds": [[0, 500], [0, 500], [0, 100]], "start": [20, 20, 50], "goal": [400, 400, 50],
         "obstacles": [{"type": "box", "min": lo, "max": hi} for lo, hi in walls]}))
     for args, needle in (
-        (["--scenarios", "tset"], "is not a split (train, test), a suite"),
+        (["--scenarios", "tset"], "is not a split (train, test, train-mixed), a suite"),
         (["--model", str(tmp_path / "nothere")], "does not exist"),
         (["--samples", "5000"], "--samples in [1, 4096]"),
         (["--csv", "/proc/rows.csv"], "--csv: cannot create /proc/rows.csv"),

@@ -190,6 +190,20 @@ def test_vec_env_choice_reaches_training(tmp_path: Path):
     assert cfg["vec_env"] == "dummy" and cfg["n_envs"] == 2
 
 
+def test_training_bank_follows_the_split_in_env_kwargs(tmp_path: Path):
+    from uav_spline_env.envs import scenario_source
+
+    conf = _small_hyperparams(tmp_path, "ppo", "UavSplinePlace-v0", n_steps=64, batch_size=64,
+                              n_epochs=1, env_kwargs={"bank_size": 2, "split": "train-mixed"})
+    scenario_source._CACHE.clear()
+    assert main(["train", "--n-envs", "2", "--vec-env", "dummy", "--timesteps", "128",
+                 "--out", str(tmp_path / "run"), "--no-progress", "--eval-freq", "1000",
+                 "--eval-episodes", "1", "--hyperparams", str(conf)]) == 0
+    # The in-process envs prepared the split's two scenarios (and the test one it evaluates on).
+    names = {key[0].name for key in scenario_source._CACHE}
+    assert {"paper-like-1000", "mixed-100000"} <= names
+
+
 def test_train_rejects_bad_input(tmp_path, capsys):
     assert main(["train", "--env", "Nope-v0", "--out", str(tmp_path)]) == 2
     assert "Nope-v0" in capsys.readouterr().err

@@ -9,7 +9,14 @@ import numpy as np
 import pytest
 
 from uav_spline_env import scenarios as S
-from uav_spline_env.io import ScenarioError, load_scenario, scenario_from_dict, scenario_to_dict
+from uav_spline_env.io import (
+    ScenarioError,
+    load_scenario,
+    save_scenario,
+    scenario_from_dict,
+    scenario_to_dict,
+)
+from uav_spline_env.planner import raw_waypoints
 from uav_spline_env.world import Box, Cylinder, Scenario
 
 ALL = S.suite("default")
@@ -236,6 +243,27 @@ def test_bank() -> None:
     assert train[0] == S.paper_like(1000)
     assert S.bank("test", 0) == []
     assert not {s.name for s in S.bank("train", 20)} & {s.name for s in S.bank("test", 20)}
+
+
+def test_mixed_split_alternates_paper_like_and_mixed_layouts() -> None:
+    names = [s.name for s in S.bank("train-mixed", 4)]
+    assert names == ["paper-like-1000", "mixed-100000", "paper-like-1001", "mixed-100001"]
+    assert len(S.SPLITS["train-mixed"]) == 2 * len(S.MIXED_SEEDS)
+    assert not set(S.MIXED_SEEDS) & (set(S.TRAIN_SEEDS) | set(S.TEST_SEEDS))
+
+
+@pytest.mark.parametrize("seed", [100_000, 100_001, 100_002, 100_003, 100_004, 100_005])
+def test_mixed_layout_is_deterministic_and_valid(seed: int, tmp_path) -> None:
+    s = S.mixed_layout(seed)
+    assert s == S.mixed_layout(seed) and s.name == f"mixed-{seed}"
+    save_scenario(s, tmp_path / "s.json")
+    assert load_scenario(tmp_path / "s.json") == s  # a valid file, exactly round-tripped
+    ends = np.array([s.start, s.goal])
+    if s.obstacles:
+        assert s.field.distances(ends).min() >= s.buffer + 1.0
+    assert (s.bounds_distance(ends) > 0).all()
+    if s.waypoints is None:
+        raw_waypoints(s)  # plannable
 
 
 @pytest.mark.parametrize(("split", "n"), [("val", 1), ("train", -1), ("test", 1001)])

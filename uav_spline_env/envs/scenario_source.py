@@ -36,7 +36,7 @@ from uav_spline_env.config import CostConfig, SplineConfig, preset
 from uav_spline_env.cost import TERMS, CostResult
 from uav_spline_env.io import load_scenario, scenario_from_dict
 from uav_spline_env.problem import Problem
-from uav_spline_env.scenarios import SPLITS, paper_like, scenario_sources
+from uav_spline_env.scenarios import SPLITS, bank_scenario, scenario_sources
 from uav_spline_env.world import Scenario
 
 __all__ = [
@@ -511,10 +511,12 @@ class ScenarioSource:
 
     Parameters
     ----------
-    split : {"train", "test"}
-        Seed range of the default bank: ``paper_like(seed)`` for the first ``bank_size`` seeds
-        of :data:`~uav_spline_env.scenarios.TRAIN_SEEDS` (1000-8999) or
-        :data:`~uav_spline_env.scenarios.TEST_SEEDS` (9000-9999).
+    split : {"train", "test", "train-mixed"}
+        The default bank: the first ``bank_size`` scenarios of the split
+        (:func:`~uav_spline_env.scenarios.bank`): ``paper_like(seed)`` over
+        :data:`~uav_spline_env.scenarios.TRAIN_SEEDS` (1000-8999) or
+        :data:`~uav_spline_env.scenarios.TEST_SEEDS` (9000-9999), or those training seeds
+        alternating with :func:`~uav_spline_env.scenarios.mixed_layout` ones.
     bank_size : int
         Number of bank scenarios, 1 to the size of the split.
     scenarios : str or sequence of ScenarioLike, optional
@@ -546,7 +548,8 @@ class ScenarioSource:
         self._items: list[ScenarioLike | int]
         if scenarios is None:
             if split not in SPLITS:
-                raise ValueError(f"split must be 'train' or 'test', got {split!r}")
+                raise ValueError(f"split must be one of {', '.join(sorted(SPLITS))}, got "
+                                 f"{split!r}")
             seeds = SPLITS[split]
             if not 1 <= int(bank_size) <= len(seeds):
                 raise ValueError(f"bank_size must be in 1..{len(seeds)}, got {bank_size!r}")
@@ -570,7 +573,8 @@ class ScenarioSource:
         entry = self._prepared[index]
         if entry is None:
             item = self._items[index]
-            scenario = paper_like(item) if isinstance(item, int) else as_scenario(item)
+            scenario = (bank_scenario(item) if isinstance(item, int | tuple)
+                        else as_scenario(item))
             entry = prepare(scenario, self.spline, self.cost, self.n_bins)
             self._prepared[index] = entry
         return entry
