@@ -377,11 +377,14 @@ def escalate(
 ) -> Attempt:
     """Run ``attempt`` on each :func:`escalation` level until one is safe.
 
-    With ``fallback``, when no level is safe, the levels are tried once more from the
-    planner's collision-free track instead (:func:`planner_track`): its chord-length fit with
-    as many control points, refined (with ``fallback``) on J of the problem's own track. A
-    track given in the scenario file may run through obstacles, where no curve that follows
-    it is safe; a safe curve that leaves it is preferred, as everywhere (:func:`better`).
+    With ``fallback``, when no level is safe and the problem's track is the scenario file's
+    own, the levels are tried once more from the planner's collision-free track instead
+    (:func:`planner_track`): its chord-length fit with as many control points, refined (with
+    ``fallback``) on J of the problem's own track. A track given in the file may run through
+    obstacles, where no curve that follows it is safe; a safe curve that leaves it is
+    preferred, as everywhere (:func:`better`). These levels go up to the same top count, not
+    capped by the file's waypoints (the planner's track is densified for them), and planning
+    that track counts in the solver's time: it is part of this method, not its input.
 
     Parameters
     ----------
@@ -413,8 +416,9 @@ def escalate(
             break
     assert chosen is not None
     track = None
-    if not chosen[0].safe and fallback is not None:
-        track = planner_track(problem, round(problem.n_control * growth**max_growth))
+    if not chosen[0].safe and fallback is not None and problem.scenario.waypoints is not None:
+        # (A planner track would only repeat the levels above.)
+        track = planner_track(problem, _top_level(problem.n_control, growth, max_growth))
     for level in escalation(track, growth, max_growth) if track is not None else ():
         res = refine(problem.with_n_control(level.n_control),
                      level.spline_from_knots(level.chord_knots()), fallback)
@@ -431,13 +435,21 @@ def escalate(
     return chosen[0], chosen[1], evaluations
 
 
+def _top_level(n_control: int, growth: float, max_growth: int) -> int:
+    """The control points of :func:`escalation`'s last level when no cap binds."""
+    for _ in range(max_growth):
+        n_control = max(int(round(n_control * growth)), n_control + 1)
+    return n_control
+
+
 def planner_track(problem: Problem, n_control: int) -> Problem | None:
     """The problem on the planner's collision-free track, dense enough for ``n_control``.
 
     The scenario's own planned track (:func:`~uav_spline_env.planner.raw_waypoints` without
-    the file's waypoints), split into at least ``2 * n_control`` equal-length pieces so that a
-    least-squares fit with up to ``n_control`` control points follows it closely; same spline
-    and cost settings. None when the planner finds no track.
+    the file's waypoints, with the default :class:`~uav_spline_env.planner.PlannerConfig`, as
+    :meth:`Problem.from_scenario` plans), its segments split so that it has at least
+    ``2 * n_control`` pieces: a least-squares fit with up to ``n_control`` control points then
+    follows it closely. Same spline and cost settings. None when the planner finds no track.
     """
     scenario = replace(problem.scenario, waypoints=None)
     try:

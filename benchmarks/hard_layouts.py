@@ -111,18 +111,23 @@ def layouts() -> list[Scenario]:
     ]
 
 
-def _zoomed(fn, u: np.ndarray, values: np.ndarray, peaks: int = 8, rounds: int = 4) -> float:
-    """Largest ``fn`` along ``u``: the ``peaks`` largest samples, each zoomed into
-    ``rounds`` times on 201 points between its neighbours (a kink or a sub-millimetre hook
-    falls between uniform samples)."""
-    best = float(values.max())
-    for i in np.argsort(values)[-peaks:]:
+def _zoomed(fn, u: np.ndarray, values: np.ndarray, peaks: int = 16, rounds: int = 4) -> float:
+    """Largest ``fn`` along ``u``: its ``peaks`` highest sampled local maxima, each zoomed
+    into ``rounds`` times on 201 points between its neighbours (a kink or a sub-millimetre
+    hook falls between uniform samples). Non-finite values are skipped (the caller checks
+    for them)."""
+    v = np.where(np.isfinite(values), values, -np.inf)
+    pad = np.r_[-np.inf, v, -np.inf]
+    local = np.flatnonzero((v >= pad[:-2]) & (v >= pad[2:]) & np.isfinite(v))
+    best = float(v.max())
+    for i in local[np.argsort(v[local])[-peaks:]]:
         lo, hi = u[max(i - 1, 0)], u[min(i + 1, len(u) - 1)]
         for _ in range(rounds):
             t = np.linspace(lo, hi, 201)
-            v = fn(t)
-            j = int(np.argmax(v))
-            best = max(best, float(v[j]))
+            w = fn(t)
+            w = np.where(np.isfinite(w), w, -np.inf)
+            j = int(np.argmax(w))
+            best = max(best, float(w[j]))
             lo, hi = t[max(j - 1, 0)], t[min(j + 1, len(t) - 1)]
     return best
 
@@ -139,7 +144,8 @@ def check(scenario: Scenario, path: Path) -> list[str]:
 
     def curvature(t: np.ndarray) -> np.ndarray:
         v, a = curve(t, 1), curve(t, 2)
-        return np.linalg.norm(np.cross(v, a), axis=1) / np.linalg.norm(v, axis=1) ** 3
+        with np.errstate(divide="ignore", invalid="ignore"):  # a stall: seen as `stops`
+            return np.linalg.norm(np.cross(v, a), axis=1) / np.linalg.norm(v, axis=1) ** 3
 
     def depth(t: np.ndarray) -> np.ndarray:
         return -scenario.field.distances(curve(t)).min(axis=1)
@@ -149,14 +155,16 @@ def check(scenario: Scenario, path: Path) -> list[str]:
     # A stop-and-reverse along a line has C' x C'' = 0: seen instead as the tangent turning
     # by more than 90 degrees from one sample to the next.
     reverses = bool((np.einsum("ij,ij->i", d1[:-1], d1[1:]) < 0.0).any())
+    # A sample where the curve stops: its curvature there is unbounded (0/0) as well.
+    reverses |= not np.isfinite(curvature(u)).all()
     problems = []
     if abs(m.length_m / length - 1.0) > 1e-3:
         problems.append(f"length {m.length_m:.2f} vs {length:.2f}")
     if reverses:
         # Its curvature is unbounded, so the value depends on the sampling; the metric must
         # report a turn tighter than a 1 m radius.
-        if m.max_curvature_per_m < 1.0:
-            problems.append(f"reverses, but max curvature {m.max_curvature_per_m:.5g}")
+        if not m.max_curvature_per_m >= 1.0:
+            problems.append(f"reverses or stops, but max curvature {m.max_curvature_per_m:.5g}")
     # 2 %, or 1e-6 1/m for a straight curve (rounding noise: a 1000 km radius).
     elif abs(m.max_curvature_per_m - kappa_max) > 0.02 * kappa_max + 1e-6:
         problems.append(f"max curvature {m.max_curvature_per_m:.5g} vs {kappa_max:.5g}")

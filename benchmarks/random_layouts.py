@@ -5,7 +5,8 @@ seeded by ``--seed``: its own airspace (100 m to 5 km across, 30 to 600 m tall),
 goal, buffer (0 to 20 m) and up to 40 cylinders and boxes (thin poles to wide blocks,
 full-height or floating); about a third give their own waypoint track (2 to 20 points, which
 may cross obstacles). The ``"train-mixed"`` split draws the same kind from per-seed streams
-(``mixed_layout``), so these files are not in it. None of this generator's files were used to
+(``mixed_layout``), so for a ``--seed`` outside its :data:`~uav_spline_env.scenarios.MIXED_SEEDS`
+(100000-107999) these files are not in it. None of this generator's files were used to
 train the shipped policy or to choose ``ppo``'s decoding, so with a new ``--seed`` it is a set no
 solver has seen: the check ``hard_layouts.py`` runs on the tester's files, on files nobody
 picked.

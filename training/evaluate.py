@@ -107,8 +107,8 @@ def _format(rows: list[dict[str, object]]) -> str:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", type=Path, required=True, help="folder written by uav-spline train")
     p.add_argument("--scenarios", default="test",
-                   help="test or train (the env's bank splits; they win over a folder of that "
-                        "name: write ./test for the folder), or as compare's --scenarios")
+                   help="test, train or train-mixed (the env's bank splits; they win over a folder "
+                        "of that name: write ./test for the folder), or as compare's --scenarios")
     p.add_argument("--n", type=int, default=32, help="scenarios drawn from a split (default 32)")
     p.add_argument("--samples", type=int, default=1,
                    help="placements drawn from the policy, best kept (default 1: its mean)")

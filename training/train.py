@@ -262,6 +262,19 @@ def _check_constructor_keys(algo_cls, hp: dict[str, Any], path: Path | None) -> 
         )
 
 
+def _training_split(hp: dict[str, Any], path: Path | None) -> str:
+    """The bank the training envs draw from: ``env_kwargs``' ``split``, else ``"train"``
+    (any split but the test one, which the evaluation uses)."""
+    from uav_spline_env.scenarios import SPLITS
+
+    split = hp.get("env_kwargs", {}).get("split", "train")
+    valid = sorted(s for s in SPLITS if s != "test")
+    if split not in valid:
+        raise InputError(f"{path or 'hyperparameters'}: env_kwargs.split: {split!r} is not a "
+                         f"training split ({', '.join(valid)})")
+    return split
+
+
 def latest_checkpoint(out: Path) -> tuple[Path, Path, int] | None:
     """Newest checkpoint in ``out/checkpoints``: ``(model.zip, vecnormalize.pkl, steps)``."""
     from agents.learned import CHECKPOINT_NAME
@@ -347,6 +360,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         raw = _read_entry(hp_path, cfg.env_id)
         hp = parse_hyperparams(raw, f"{hp_path}: {cfg.env_id}")
     _check_constructor_keys(algo_cls, hp, hp_path)
+    split = _training_split(hp, hp_path)
     record = _recordable(raw, hp)
     # Small MLPs: one thread is fastest and leaves the other cores to the env workers.
     torch.set_num_threads(1)
@@ -376,9 +390,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     norm_gamma = norm_kwargs.pop("gamma", 0.99)
     gamma = float(hp.get("gamma", norm_gamma))
 
-    # The training bank: the split its env_kwargs name ("train-mixed"), else "train".
-    venv = _make_envs(cfg, hp, hp.get("env_kwargs", {}).get("split", "train"), cfg.n_envs,
-                      cfg.seed)
+    venv = _make_envs(cfg, hp, split, cfg.n_envs, cfg.seed)
     eval_env = _make_envs(cfg, hp, "test", 1, cfg.seed + 10_000)
     eval_env = VecNormalize(
         eval_env,

@@ -162,14 +162,17 @@ def test_default_escalation_finds_a_safe_curve_through_a_tight_slalom():
         is False
 
 
+# A file's track straight through a tower, and a refinement that cannot move a curve off it.
+THROUGH = Scenario("through", ((0, 1000), (0, 1000), (0, 200)), (50, 500, 100), (950, 500, 100),
+                   5.0, (Cylinder((500.0, 500.0), 100.0, (0.0, 200.0)),),
+                   waypoints=((50, 500, 100), (500, 500, 100), (950, 500, 100)))
+FROZEN = RefineConfig(local_iter=0, max_iter=1, max_retries=0)
+
+
 def test_unsafe_levels_fall_back_on_the_planner_track():
-    # The file's track runs through a tower; a refinement that cannot move the curve leaves
-    # every level unsafe, and the fallback starts from the planner's track around it.
-    sc = Scenario("through", ((0, 1000), (0, 1000), (0, 200)), (50, 500, 100), (950, 500, 100),
-                  5.0, (Cylinder((500.0, 500.0), 100.0, (0.0, 200.0)),),
-                  waypoints=((50, 500, 100), (500, 500, 100), (950, 500, 100)))
+    # Every level is unsafe; the fallback starts from the planner's track around the tower.
+    sc, frozen = THROUGH, FROZEN
     problem = Problem.from_scenario(sc)
-    frozen = RefineConfig(local_iter=0, max_iter=1, max_retries=0)
 
     def attempt(level):
         res = refine(level, level.spline_from_knots(level.chord_knots()), frozen)
@@ -189,3 +192,35 @@ def test_planner_track_is_dense_and_clear(problem):
     assert track is not None and len(track.waypoints) >= 80
     assert track.spline == problem.spline and track.cost_config == problem.cost_config
     assert track.scenario.field.distances(track.waypoints).min() >= problem.scenario.buffer
+
+
+def test_planner_tracks_are_not_refined_twice(problem):
+    # The problem's track is the planner's: a fallback would repeat the same levels.
+    calls = []
+
+    def attempt(level):
+        res = refine(level, level.spline_from_knots(level.chord_knots()), FROZEN)
+        calls.append(level.n_control)
+        return res, res.history, res.evaluations
+
+    sc = dataclasses.replace(problem.scenario, obstacles=THROUGH.obstacles, name="tower")
+    tower = Problem.from_scenario(sc)
+    res, _, evaluations = escalate(tower, attempt, ESCALATION_GROWTH, 0, "test",
+                                   fallback=RefineConfig())
+    assert not res.safe and calls == [14] and evaluations == res.evaluations
+
+
+@pytest.mark.parametrize("method", ["ga+refine", "ppo+refine"])
+def test_refining_solvers_leave_a_track_through_an_obstacle(method):
+    from agents.ga import GAConfig, GARefineSolver
+    from agents.learned import PPORefineSolver
+
+    solver = (GARefineSolver(ga=GAConfig(population=8, generations=2), refine=FROZEN,
+                             max_growth=0, polish_rounds=0)
+              if method == "ga+refine" else PPORefineSolver(config=FROZEN, max_growth=0))
+    problem = Problem.from_scenario(THROUGH)
+    sol = solver.solve(problem, seed=3)
+    assert sol.evaluation.collision_free and sol.evaluation.metrics.inside_bounds
+    assert evaluate(problem, sol.spline) == sol.evaluation  # the solution file's invariant
+    again = solver.solve(problem, seed=3)
+    np.testing.assert_array_equal(again.spline.control_points, sol.spline.control_points)

@@ -217,7 +217,11 @@ def test_train_rejects_bad_input(tmp_path, capsys):
     # A broken hyperparameter file: one line naming it, nothing created.
     for text, message in [("", "expected a mapping"),
                           ("UavSplinePlace-v0: {n_steps: 64, bogus_arg: 3}", "no bogus_arg"),
-                          ("UavSplinePlace-v0: {policy_kwargs: 'dict(x=[1'}", "cannot parse")]:
+                          ("UavSplinePlace-v0: {policy_kwargs: 'dict(x=[1'}", "cannot parse"),
+                          ("UavSplinePlace-v0: {env_kwargs: {split: trian-mixed}}",
+                           "env_kwargs.split: 'trian-mixed' is not a training split"),
+                          ("UavSplinePlace-v0: {env_kwargs: {split: test}}",
+                           "env_kwargs.split: 'test' is not a training split")]:
         conf = tmp_path / "bad.yml"
         conf.write_text(text)
         assert main(["train", "--hyperparams", str(conf), "--out", str(tmp_path / "hp")]) == 2
