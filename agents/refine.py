@@ -342,6 +342,11 @@ ESCALATION_GROWTH = 1.5
 ESCALATION_STEPS = 6
 
 
+def _grown(n_control: int, growth: float) -> int:
+    """The next escalation level's control points: ``growth`` times more, at least one."""
+    return max(int(round(n_control * growth)), n_control + 1)
+
+
 def escalation(problem: Problem, growth: float, max_growth: int) -> Iterator[Problem]:
     """The problem, then copies with more control points, for solvers that escalate.
 
@@ -355,7 +360,7 @@ def escalation(problem: Problem, growth: float, max_growth: int) -> Iterator[Pro
     n = problem.n_control
     cap = max(n, len(problem.waypoints))
     for _ in range(max_growth):
-        nxt = min(max(int(round(n * growth)), n + 1), cap)
+        nxt = min(_grown(n, growth), cap)
         if nxt <= n:
             return
         n = nxt
@@ -438,7 +443,7 @@ def escalate(
 def _top_level(n_control: int, growth: float, max_growth: int) -> int:
     """The control points of :func:`escalation`'s last level when no cap binds."""
     for _ in range(max_growth):
-        n_control = max(int(round(n_control * growth)), n_control + 1)
+        n_control = _grown(n_control, growth)
     return n_control
 
 

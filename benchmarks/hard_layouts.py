@@ -150,13 +150,14 @@ def check(scenario: Scenario, path: Path) -> list[str]:
     def depth(t: np.ndarray) -> np.ndarray:
         return -scenario.field.distances(curve(t)).min(axis=1)
 
-    kappa_max = _zoomed(curvature, u, curvature(u))
+    kappa = curvature(u)
+    kappa_max = _zoomed(curvature, u, kappa)
     clearance = -_zoomed(depth, u, depth(u)) if scenario.obstacles else np.inf
     # A stop-and-reverse along a line has C' x C'' = 0: seen instead as the tangent turning
     # by more than 90 degrees from one sample to the next.
     reverses = bool((np.einsum("ij,ij->i", d1[:-1], d1[1:]) < 0.0).any())
     # A sample where the curve stops: its curvature there is unbounded (0/0) as well.
-    reverses |= not np.isfinite(curvature(u)).all()
+    reverses |= not np.isfinite(kappa).all()
     problems = []
     if abs(m.length_m / length - 1.0) > 1e-3:
         problems.append(f"length {m.length_m:.2f} vs {length:.2f}")
