@@ -277,6 +277,9 @@ def load_policy(model_dir: str | Path | None = None) -> KnotPolicy:
 def _load_policy(path: Path) -> KnotPolicy:
     import gymnasium
     from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    import uav_spline_env  # noqa: F401 - registers the ids
 
     zip_path = path / "model.zip" if path.is_dir() else path
     folder = zip_path.parent
@@ -296,15 +299,39 @@ def _load_policy(path: Path) -> KnotPolicy:
         cfg = json.loads(cfg_path.read_text())
     except (OSError, ValueError) as exc:
         raise SolverUnavailable(f"{cfg_path}: cannot read ({exc})") from None
+    if not isinstance(cfg, dict):
+        raise SolverUnavailable(f"{cfg_path}: expected a JSON object (the run's configuration)")
     algo = str(cfg.get("algo", "ppo"))
     algo_cls = {"ppo": PPO, "sac": SAC}.get(algo)
     if algo_cls is None:
         raise SolverUnavailable(f"{cfg_path}: algo: unsupported {algo!r} (ppo or sac)")
+    hyperparams = cfg.get("hyperparams", {}) or {}
+    if not isinstance(hyperparams, dict):
+        raise SolverUnavailable(f"{cfg_path}: hyperparams: expected an object")
+    env_kwargs = hyperparams.get("env_kwargs", {}) or {}
+    if not isinstance(env_kwargs, dict):
+        raise SolverUnavailable(f"{cfg_path}: hyperparams.env_kwargs: expected an object")
+    env_kwargs = dict(env_kwargs)
+    env_id = str(cfg.get("env_id", "UavSplinePlace-v0"))
+    if env_id not in gymnasium.registry:
+        raise SolverUnavailable(f"{cfg_path}: env_id: {env_id!r} is not a registered environment")
+    try:
+        # The envs' defaults where the training kwargs left them out.
+        n_control = int(env_kwargs.get("n_control", SplineConfig().n_control))
+        n_bins = int(env_kwargs.get("n_bins", N_BINS))
+        alpha = float(env_kwargs.get("alpha", DEFAULT_ALPHA))
+        # Just the spaces: without its scenario source (a relative path, or a large bank).
+        spaces_kwargs = {k: v for k, v in env_kwargs.items()
+                         if k not in ("scenarios", "bank_size")}
+        env = gymnasium.spec(env_id).make(**spaces_kwargs)
+    except (TypeError, ValueError) as exc:
+        raise SolverUnavailable(f"{cfg_path}: hyperparams.env_kwargs: {exc}") from None
+    expected = int(np.prod(env.observation_space.shape))
+    env.close()
     try:
         model = algo_cls.load(str(zip_path), device="cpu")
     except Exception as exc:  # noqa: BLE001 - SB3 raises anything from zip, torch or pickle
         raise SolverUnavailable(f"{zip_path}: cannot load ({type(exc).__name__}: {exc})") from None
-    hyperparams = cfg.get("hyperparams", {}) or {}
     dim = int(np.prod(model.observation_space.shape))
     mean, var, clip_obs, eps = np.zeros(dim), np.ones(dim), np.inf, 0.0
     if stats.exists():
@@ -313,6 +340,9 @@ def _load_policy(path: Path) -> KnotPolicy:
                 norm = pickle.load(fh)
         except Exception as exc:  # noqa: BLE001 - a damaged pickle raises anything
             raise SolverUnavailable(f"{stats}: cannot read ({type(exc).__name__})") from None
+        if not isinstance(norm, VecNormalize):
+            raise SolverUnavailable(f"{stats}: not VecNormalize statistics "
+                                    f"({type(norm).__name__})")
         if norm.norm_obs:
             mean, var = norm.obs_rms.mean, norm.obs_rms.var
             clip_obs, eps = float(norm.clip_obs), float(norm.epsilon)
@@ -320,17 +350,6 @@ def _load_policy(path: Path) -> KnotPolicy:
         raise SolverUnavailable(
             f"{stats}: missing (the policy was trained on normalised observations)"
         )
-    env_id = str(cfg.get("env_id", "UavSplinePlace-v0"))
-    env_kwargs = dict(hyperparams.get("env_kwargs", {}) or {})
-    # The envs' defaults where the training kwargs left them out.
-    n_control = int(env_kwargs.get("n_control", SplineConfig().n_control))
-    n_bins = int(env_kwargs.get("n_bins", N_BINS))
-    alpha = float(env_kwargs.get("alpha", DEFAULT_ALPHA))
-    # Just the spaces: without its scenario source (a relative path, or a large bank).
-    spaces_kwargs = {k: v for k, v in env_kwargs.items() if k not in ("scenarios", "bank_size")}
-    env = gymnasium.spec(env_id).make(**spaces_kwargs)
-    expected = int(np.prod(env.observation_space.shape))
-    env.close()
     if dim != expected:
         raise SolverUnavailable(
             f"policy {zip_path} observes {dim} entries, {env_id} here has {expected} "

@@ -89,8 +89,11 @@ def format_summary(solution: Solution) -> str:
 
 
 def _scenario(args: argparse.Namespace) -> int:
-    from uav_spline_env.scenarios import write_suite
+    from uav_spline_env.scenarios import SUITES, write_suite
 
+    if args.suite not in SUITES:
+        raise InputError(f"--suite: unknown name {args.suite!r} (valid: "
+                         f"{', '.join(sorted(SUITES))})")
     check_output(Path(args.out), "--out", folder=True)
     paths = write_suite(args.suite, args.out)
     for p in paths:
@@ -143,7 +146,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(exc: BaseException) -> str:
+    """The message on one line: a line break in it (a file name can hold one) escaped."""
+    return str(exc).replace("\r", "\\r").replace("\n", "\\n")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status (see the module docstring)."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        # Before a command started: importing numpy, scipy and torch takes seconds.
+        print("uav-spline: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv: Sequence[str] | None) -> int:
     from threadpoolctl import threadpool_limits
 
     from uav_spline_env.io import ScenarioError
@@ -161,7 +179,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except (InputError, ScenarioError, PlanningError) as exc:
-        print(f"uav-spline {args.command}: error: {exc}", file=sys.stderr)
+        print(f"uav-spline {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"uav-spline {args.command}: interrupted", file=sys.stderr)
@@ -169,7 +187,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:
         logging.getLogger(__name__).debug("internal error", exc_info=True)
         print(
-            f"uav-spline {args.command}: internal error: {type(exc).__name__}: {exc}",
+            f"uav-spline {args.command}: internal error: {type(exc).__name__}: {_one_line(exc)}",
             file=sys.stderr,
         )
         return 1

@@ -29,6 +29,7 @@ import logging
 import os
 import re
 import sys
+import warnings
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
@@ -334,6 +335,19 @@ def _figures(
 ) -> None:
     """The figures of the runs reused (``finished``) or run now (a failed run's file is left
     out)."""
+    with warnings.catch_warnings():
+        # A name in a script the font lacks (emoji, CJK) is drawn as boxes; a warning per
+        # character and figure would bury the results on the console.
+        warnings.filterwarnings("ignore", message="Glyph .* missing from", category=UserWarning)
+        _draw_figures(out, problems, tasks, finished)
+
+
+def _draw_figures(
+    out: Path,
+    problems: dict[str, Problem],
+    tasks: list[Task],
+    finished: dict[tuple[str, str, int], Solution],
+) -> None:
     from training.figures import convergence_figure, curvature_figure, paths_figure
 
     fig_dir = out / "figures"
@@ -384,6 +398,10 @@ def run(args: argparse.Namespace) -> int:
     seeds = int(args.seeds)
     out = Path(args.out)
     check_output(out, "--out", folder=True)
+    for name, folder in (("results.csv", False), ("results.md", False), ("solutions", True),
+                         ("figures", True)):
+        if (out / name).exists():  # what a run over an old one writes into
+            check_output(out / name, "--out", folder=folder)
     # Plan once here: planner errors surface before anything is written, and workers never
     # replan.
     problems = plan_scenarios(pairs)

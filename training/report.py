@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import io
+import logging
 import math
 import os
 from collections.abc import Iterable, Mapping, Sequence
@@ -33,6 +34,8 @@ __all__ = [
     "summarize",
     "write_rows",
 ]
+
+logger = logging.getLogger(__name__)
 
 _METRICS = (
     "length_m",
@@ -112,13 +115,18 @@ def read_rows(path: str | os.PathLike) -> dict[tuple[str, str, int], dict[str, o
     rows: dict[tuple[str, str, int], dict[str, object]] = {}
     if not path.is_file():
         return rows
-    with open(path, newline="") as fh:
-        for raw in csv.DictReader(fh):
-            try:
-                row = {name: _parse(name, raw[name]) for name in COLUMNS}
-            except (KeyError, TypeError, ValueError):
-                continue
-            rows[row_key(row)] = row
+    # Undecodable bytes only spoil their rows (they fail to parse).
+    with open(path, newline="", encoding="utf-8", errors="replace") as fh:
+        reader = csv.DictReader(fh)
+        try:
+            for raw in reader:
+                try:
+                    row = {name: _parse(name, raw[name]) for name in COLUMNS}
+                except (KeyError, TypeError, ValueError):
+                    continue
+                rows[row_key(row)] = row
+        except csv.Error as exc:  # e.g. a field over the csv module's size limit
+            logger.warning("%s: rows from line %d on skipped (%s)", path, reader.line_num, exc)
     return rows
 
 

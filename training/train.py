@@ -57,6 +57,20 @@ _UNSUPPORTED_KEYS = ("env_wrapper", "frame_stack", "callback", "vec_env_wrapper"
 _SOURCE_KEYS = ("policy_kwargs", "replay_buffer_kwargs", "normalize")
 _SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
 
+#: Ranges of numeric hyperparameters SB3 takes unchecked (a bad one fails inside ``learn``):
+#: ``(low, high, low included)``.
+_RANGES = {
+    "gamma": (0.0, 1.0, False),
+    "gae_lambda": (0.0, 1.0, True),
+    "n_epochs": (1, None, True),
+    "ent_coef": (0.0, None, True),
+    "vf_coef": (0.0, None, True),
+    "max_grad_norm": (0.0, None, False),
+    "tau": (0.0, 1.0, False),
+    "buffer_size": (1, None, True),
+    "learning_starts": (0, None, True),
+}
+
 
 @dataclass(frozen=True)
 class TrainConfig:
@@ -213,12 +227,24 @@ def _recordable(raw: dict[str, Any], parsed: dict[str, Any]) -> dict[str, Any]:
 
 
 def _recorded(out: Path) -> dict[str, Any] | None:
-    """The ``config.json`` of the run in ``out``, or None when it has none readable."""
-    try:
-        data = json.loads((out / "config.json").read_text())
-    except (OSError, ValueError):
+    """The ``config.json`` of the run in ``out``, or None when it has none.
+
+    Raises
+    ------
+    InputError
+        When it is there but unreadable or not an object.
+    """
+    path = out / "config.json"
+    if not path.exists():
         return None
-    return data if isinstance(data, dict) else None
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        # Resuming without it would skip the checks that the run is the one asked for.
+        raise InputError(f"{path}: cannot read the run's configuration ({exc})") from None
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: expected a JSON object (the run's configuration)")
+    return data
 
 
 def load_hyperparams(algo: str, env_id: str, path: Path | None = None) -> dict[str, Any]:
@@ -240,7 +266,9 @@ def _read_entry(path: Path, env_id: str) -> dict[str, Any]:
     try:
         table = yaml.safe_load(Path(path).read_text())
     except (OSError, yaml.YAMLError) as exc:
-        raise InputError(f"{path}: cannot read hyperparameters ({exc})") from None
+        # One line: PyYAML's messages quote the offending line under a caret.
+        reason = " ".join(str(exc).split())
+        raise InputError(f"{path}: cannot read hyperparameters ({reason})") from None
     if not isinstance(table, dict):
         raise InputError(f"{path}: expected a mapping of environment ids to hyperparameters")
     if env_id not in table:
@@ -260,6 +288,64 @@ def _check_constructor_keys(algo_cls, hp: dict[str, Any], path: Path | None) -> 
         raise InputError(
             f"{path or 'hyperparameters'}: {algo_cls.__name__} takes no {', '.join(unknown)}"
         )
+
+
+def _check_values(algo_cls, hp: dict[str, Any], where: str) -> None:
+    """Refuse hyperparameters of the wrong type or range, before anything is written;
+    ``where`` (``"FILE: ENV_ID"``) names the entry in errors.
+
+    A key's type is its constructor default's (a bool, an int or a float; SAC's
+    ``ent_coef`` may also be ``"auto"`` or ``"auto_<value>"``); :data:`_RANGES` bounds the
+    values SB3 would only trip over inside ``learn``.
+    """
+    import inspect
+    import math
+    from numbers import Integral, Real
+
+    params = inspect.signature(algo_cls.__init__).parameters
+    for key, value in hp.items():
+        if key in _ZOO_KEYS or key in _SCHEDULE_KEYS or key not in params:
+            continue
+        default = params[key].default
+        if key == "ent_coef" and isinstance(default, str) and isinstance(value, str):
+            if not value.startswith("auto"):  # SAC: learned ("auto") or fixed
+                raise InputError(f"{where}.{key}: expected a number or auto[_<value>], "
+                                 f"got {value!r}")
+            continue
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise InputError(f"{where}.{key}: expected true or false, got {value!r}")
+            continue
+        if isinstance(default, Integral) and key != "train_freq":  # also [n, "episode"]
+            ok = isinstance(value, Integral) and not isinstance(value, bool)
+            kind = "an integer"
+        elif isinstance(default, Real) or key == "ent_coef":
+            ok = (isinstance(value, Real) and not isinstance(value, bool)
+                  and math.isfinite(value))
+            kind = "a number"
+        else:
+            continue
+        if not ok:
+            raise InputError(f"{where}.{key}: expected {kind}, got {value!r}")
+        low, high, closed = _RANGES.get(key, (None, None, True))
+        if (low is not None and (value < low or (value == low and not closed))) or (
+                high is not None and value > high):
+            bound = f"{'>=' if closed else '>'} {low}" + (f" and <= {high}" if high else "")
+            raise InputError(f"{where}.{key}: must be {bound}, got {value!r}")
+
+
+def _check_env_kwargs(env_id: str, hp: dict[str, Any], split: str, where: str) -> None:
+    """Build one env with the entry's ``env_kwargs`` in this process, so that a bad one is
+    refused in one line (in a ``SubprocVecEnv`` worker it would end the run); ``where`` as
+    :func:`_check_values`."""
+    import gymnasium
+
+    kwargs = {**hp.get("env_kwargs", {}), "split": split}
+    try:
+        env = gymnasium.make(f"uav_spline_env:{env_id}", **kwargs)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{where}.env_kwargs: {exc}") from None
+    env.close()
 
 
 def _training_split(hp: dict[str, Any], path: Path | None) -> str:
@@ -360,7 +446,9 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         raw = _read_entry(hp_path, cfg.env_id)
         hp = parse_hyperparams(raw, f"{hp_path}: {cfg.env_id}")
     _check_constructor_keys(algo_cls, hp, hp_path)
+    _check_values(algo_cls, hp, f"{hp_path}: {cfg.env_id}")
     split = _training_split(hp, hp_path)
+    _check_env_kwargs(cfg.env_id, hp, split, f"{hp_path}: {cfg.env_id}")
     record = _recordable(raw, hp)
     # Small MLPs: one thread is fastest and leaves the other cores to the env workers.
     torch.set_num_threads(1)
@@ -401,11 +489,19 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     )
     if previous is not None:
         model_path, stats_path, _ = previous
-        venv = VecNormalize.load(str(stats_path), venv)
-        venv.training = True
-        model = algo_cls.load(
-            str(model_path), env=venv, device="cpu", tensorboard_log=str(out / "tb")
-        )
+        loading = stats_path
+        try:
+            venv = VecNormalize.load(str(stats_path), venv)
+            venv.training = True
+            loading = model_path
+            model = algo_cls.load(
+                str(model_path), env=venv, device="cpu", tensorboard_log=str(out / "tb")
+            )
+        except Exception as exc:  # noqa: BLE001 - SB3 raises anything from zip, torch or pickle
+            venv.close()
+            eval_env.close()
+            reason = " ".join(f"{type(exc).__name__}: {exc}".split())
+            raise InputError(f"--resume: {loading}: cannot load ({reason})") from None
         # A fresh stream of scenarios and action noise: the saved seed would replay the
         # episodes the run has already learned from.
         model.set_random_seed(cfg.seed + model.num_timesteps)
@@ -429,8 +525,9 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
                 tensorboard_log=str(out / "tb"),
                 **ctor,
             )
-        except (TypeError, ValueError, AssertionError) as exc:
-            # A value of the wrong type or range in the user's file; nothing written yet.
+        except (TypeError, ValueError, AssertionError, RuntimeError) as exc:
+            # A value of the wrong type or range in the user's file (torch raises
+            # RuntimeError for a negative layer size); nothing written yet.
             venv.close()
             eval_env.close()
             raise InputError(f"{hp_path}: {cfg.env_id}: {type(exc).__name__}: {exc}") from None

@@ -337,13 +337,37 @@ def scenario_to_dict(s: Scenario) -> dict:
     return out
 
 
+class _Duplicated(dict):
+    """A JSON object that repeats a key (``duplicate``): found after parsing, so that the
+    error can say where it is."""
+
+    duplicate: str
+
+
 def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict:
     seen: dict[str, Any] = {}
     for key, value in pairs:
         if key in seen:
-            raise ValueError(f"duplicate key {json.dumps(key)}")
+            marked = _Duplicated(pairs)
+            marked.duplicate = key
+            return marked
         seen[key] = value
     return seen
+
+
+def _duplicate_field(data: Any, where: str = "") -> str | None:
+    """The field path of the first repeated key in parsed JSON (``obstacles[0].radius``)."""
+    if isinstance(data, _Duplicated):
+        return f"{where}.{data.duplicate}" if where else data.duplicate
+    items = data.items() if isinstance(data, dict) else enumerate(data) if isinstance(
+        data, list) else ()
+    for key, value in items:
+        inner = f"{where}[{key}]" if isinstance(key, int) else (
+            f"{where}.{key}" if where else str(key))
+        found = _duplicate_field(value, inner)
+        if found is not None:
+            return found
+    return None
 
 
 def load_scenario(path: str | os.PathLike) -> Scenario:
@@ -364,6 +388,9 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
         Unreadable file, invalid JSON (including duplicate keys) or any validation failure.
     """
     source = str(path)
+    if Path(path).exists() and not Path(path).is_file() and not Path(path).is_dir():
+        # A FIFO or device would block or stream forever.
+        raise ScenarioError(f"{source}: file: cannot read (not a regular file)")
     try:
         text = Path(path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
@@ -377,6 +404,12 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
         ) from None
     except (ValueError, RecursionError) as exc:
         raise ScenarioError(f"{source}: json: invalid JSON ({exc})") from None
+    try:
+        repeated = _duplicate_field(data)
+    except RecursionError:
+        raise ScenarioError(f"{source}: json: invalid JSON (nested too deeply)") from None
+    if repeated is not None:
+        raise ScenarioError(f"{source}: {repeated}: duplicate key (each field once)")
     scenario = scenario_from_dict(data, source=source)
     logger.debug(
         "loaded scenario %s from %s (%d obstacles)", scenario.name, source, len(scenario.obstacles)

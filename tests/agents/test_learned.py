@@ -1,6 +1,8 @@
 """The shipped PPO knot policy and the learned solvers."""
 
 import dataclasses
+import pickle
+import re
 
 import numpy as np
 import pytest
@@ -207,6 +209,38 @@ def test_policy_fingerprint_follows_its_files(tmp_path):
     same, other = PPOSolver(model_dir=str(a)), PPOSolver(model_dir=str(b))
     assert same.fingerprint == PPOSolver().fingerprint
     assert other.fingerprint != same.fingerprint and repr(other) != repr(same)
+
+
+def _edit_config(folder, edit):
+    import json
+
+    cfg = json.loads((folder / "config.json").read_text())
+    edit(cfg)
+    (folder / "config.json").write_text(json.dumps(cfg))
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda f: (f / "config.json").write_text("[1]"), "config.json: expected a JSON object"),
+    (lambda f: _edit_config(f, lambda c: c.update(hyperparams=[1, 2])),
+     "config.json: hyperparams: expected an object"),
+    (lambda f: _edit_config(f, lambda c: c["hyperparams"].update(env_kwargs=[1])),
+     "config.json: hyperparams.env_kwargs: expected an object"),
+    (lambda f: _edit_config(f, lambda c: c.update(env_id="NoSuchEnv-v0")),
+     "config.json: env_id: 'NoSuchEnv-v0' is not a registered environment"),
+    (lambda f: _edit_config(f, lambda c: c["hyperparams"]["env_kwargs"].update(n_control="x")),
+     "config.json: hyperparams.env_kwargs: invalid literal"),
+    (lambda f: _edit_config(f, lambda c: c["hyperparams"]["env_kwargs"].update(bogus=1)),
+     "unexpected keyword argument 'bogus'"),
+    (lambda f: (f / "vecnormalize.pkl").write_bytes(pickle.dumps({"norm_obs": True})),
+     "vecnormalize.pkl: not VecNormalize statistics"),
+    (lambda f: (f / "vecnormalize.pkl").write_bytes(b"junk"), "vecnormalize.pkl: cannot read"),
+    (lambda f: (f / "model.zip").write_bytes(b"junk"), "model.zip: cannot load"),
+])
+def test_a_damaged_policy_folder_is_unavailable_with_its_file_named(tmp_path, damage, message):
+    folder = _policy_copy(tmp_path)
+    damage(folder)
+    with pytest.raises(SolverUnavailable, match=re.escape(message)):
+        load_policy(folder)
 
 
 def test_refined_placement_never_keeps_a_cusp_as_safe():

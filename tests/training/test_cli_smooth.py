@@ -100,7 +100,10 @@ def test_scenario_suite_files_round_trip(tmp_path, capsys):
     files = sorted(tmp_path.glob("*.json"))
     assert [f.stem for f in files] == [f"paper-like-0{i}" for i in range(1, 6)]
     assert load_scenario(files[0]) == paper_like(1)
-    assert main(["scenario", "--suite", "nope", "--out", str(tmp_path)]) == 2
+    capsys.readouterr()
+    assert main(["scenario", "--suite", "nope", "--out", str(tmp_path / "n")]) == 2
+    assert "--suite: unknown name 'nope'" in capsys.readouterr().err
+    assert not (tmp_path / "n").exists()
     assert main(["scenario", "--suite", "paper5", "--out", "/proc/nope"]) == 2
 
 
@@ -118,3 +121,15 @@ def test_scenario_out_must_be_a_folder(tmp_path, capsys):
     target.write_text("")
     assert main(["scenario", "--suite", "paper5", "--out", str(target)]) == 2
     assert "exists and is not a folder" in capsys.readouterr().err
+
+
+def test_ctrl_c_before_a_command_starts_is_one_line_and_130(monkeypatch, capsys):
+    # Building the parser imports numpy, scipy and torch: seconds in which Ctrl-C can land.
+    import training.cli
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(training.cli, "build_parser", interrupted)
+    assert main(["compare"]) == 130
+    assert capsys.readouterr().err == "uav-spline: interrupted\n"

@@ -202,6 +202,34 @@ def test_out_below_a_file_exits_2(scenario_dir, tmp_path, capsys):
     assert "afile is a file" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("name, make, needle", [
+    ("results.csv", "folder", "results.csv exists and is not a file"),
+    ("results.md", "folder", "results.md exists and is not a file"),
+    ("solutions", "file", "solutions exists and is not a folder"),
+    ("figures", "file", "figures exists and is not a folder"),
+])
+def test_an_out_folder_that_cannot_take_the_results_exits_2_before_any_run(
+        scenario_dir, tmp_path, capsys, name, make, needle):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / name).mkdir() if make == "folder" else (out / name).write_text("")
+    assert _compare(scenario_dir, out) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.splitlines()) == 1
+    assert sorted(p.name for p in out.iterdir()) == [name]  # no run was made
+
+
+@pytest.mark.parametrize("damage", [b"\xff\xfe\x00garbage\n", b"a," + b"x" * 200_000 + b"\n"])
+def test_a_damaged_results_csv_is_rebuilt(scenario_dir, tmp_path, damage):
+    out = tmp_path / "run"
+    assert _compare(scenario_dir, out) == 0
+    expected = _csv(out / "results.csv")
+    (out / "results.csv").write_bytes(damage)
+    # The rows come back from the solution files (the results' ground truth).
+    assert _compare(scenario_dir, out) == 0
+    assert _csv(out / "results.csv") == expected
+
+
 def test_unregistered_methods_are_left_out_of_the_default_list(monkeypatch, caplog):
     monkeypatch.setitem(registry.METHODS, "ghost", "agents.no_such_module:Ghost")
     methods = compare.resolve_methods(None)

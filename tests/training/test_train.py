@@ -3,6 +3,7 @@
 import json
 import multiprocessing
 import pickle
+import shutil
 from pathlib import Path
 
 import gymnasium
@@ -221,7 +222,22 @@ def test_train_rejects_bad_input(tmp_path, capsys):
                           ("UavSplinePlace-v0: {env_kwargs: {split: trian-mixed}}",
                            "env_kwargs.split: 'trian-mixed' is not a training split"),
                           ("UavSplinePlace-v0: {env_kwargs: {split: test}}",
-                           "env_kwargs.split: 'test' is not a training split")]:
+                           "env_kwargs.split: 'test' is not a training split"),
+                          ("UavSplinePlace-v0: [1, 2", "cannot read hyperparameters"),
+                          # Values SB3 takes unchecked and trips over inside learn().
+                          ("UavSplinePlace-v0: {gamma: abc}", "gamma: expected a number"),
+                          ("UavSplinePlace-v0: {n_epochs: 0}", "n_epochs: must be >= 1"),
+                          ("UavSplinePlace-v0: {ent_coef: auto}", "ent_coef: expected a number"),
+                          ("UavSplinePlace-v0: {normalize_advantage: 1}",
+                           "normalize_advantage: expected true or false"),
+                          ("UavSplinePlace-v0: {policy_kwargs: 'dict(net_arch=[-1])'}",
+                           "negative dimension"),
+                          # The env's own checks, in this process (not in a worker).
+                          ("UavSplinePlace-v0: {env_kwargs: {bank_size: -1}}",
+                           "env_kwargs: bank_size must be in"),
+                          ("UavSplinePlace-v0: {env_kwargs: {alpha: -3}}", "env_kwargs: alpha"),
+                          ("UavSplinePlace-v0: {env_kwargs: {foo: 1}}",
+                           "unexpected keyword argument 'foo'")]:
         conf = tmp_path / "bad.yml"
         conf.write_text(text)
         assert main(["train", "--hyperparams", str(conf), "--out", str(tmp_path / "hp")]) == 2
@@ -310,3 +326,38 @@ def test_a_stopped_run_saves_a_checkpoint_and_exits_cleanly(tmp_path: Path, to_g
     ckpt = sorted(out.glob("checkpoints/model_*_steps.zip"))
     assert ckpt and (out / "checkpoints" / ckpt[-1].name.replace(
         "model_", "model_vecnormalize_").replace(".zip", ".pkl")).exists()
+
+
+def test_resume_refuses_a_damaged_run_in_one_line(tmp_path: Path, capsys):
+    conf = _small_hyperparams(tmp_path, "ppo", "UavSplinePlace-v0", n_steps=32, batch_size=32,
+                              n_epochs=1, env_kwargs={"bank_size": 2})
+    args = ["train", "--n-envs", "1", "--vec-env", "dummy", "--no-progress", "--eval-freq",
+            "1000", "--eval-episodes", "1", "--hyperparams", str(conf)]
+    good = tmp_path / "run"
+    assert main([*args, "--timesteps", "32", "--out", str(good)]) == 0
+    capsys.readouterr()
+    steps = 32
+
+    def damaged(name: str, damage) -> Path:
+        out = tmp_path / name
+        shutil.copytree(good, out)
+        damage(out)
+        return out
+
+    cases = [
+        (damaged("zip", lambda o: (o / "checkpoints" / f"model_{steps}_steps.zip").write_text(
+            "junk")), "model_32_steps.zip: cannot load"),
+        (damaged("pkl", lambda o: (o / "checkpoints" / f"model_vecnormalize_{steps}_steps.pkl")
+                 .write_bytes(b"\x80junk")), "model_vecnormalize_32_steps.pkl: cannot load"),
+        # Without its configuration the checks that it is the run asked for would be skipped.
+        (damaged("cfg", lambda o: (o / "config.json").write_text("{bad")),
+         "config.json: cannot read the run's configuration"),
+        (damaged("cfglist", lambda o: (o / "config.json").write_text("[1]")),
+         "config.json: expected a JSON object"),
+    ]
+    for out, message in cases:
+        before = sorted(p.relative_to(out) for p in out.rglob("*"))
+        assert main([*args, "--timesteps", "64", "--out", str(out), "--resume"]) == 2
+        err = capsys.readouterr().err
+        assert message in err and len(err.splitlines()) == 1, err
+        assert sorted(p.relative_to(out) for p in out.rglob("*")) == before

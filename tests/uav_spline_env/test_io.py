@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import os
 from pathlib import Path
 
 import pytest
@@ -147,6 +148,21 @@ def test_save_refuses_invalid_scenario_and_keeps_old_file(tmp_path: Path) -> Non
     assert [p.name for p in tmp_path.iterdir()] == ["bad.json"]
 
 
+def test_a_repeated_key_is_named_by_its_field_path(tmp_path: Path) -> None:
+    text = json.dumps(VALID).replace('"radius": 30', '"radius": 30, "radius": 3')
+    path = tmp_path / "x.json"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(ScenarioError, match=r"x.json: obstacles\[0\].radius: duplicate key"):
+        load_scenario(path)
+
+
+def test_a_file_that_is_no_regular_file_is_refused_without_blocking(tmp_path: Path) -> None:
+    fifo = tmp_path / "f.json"
+    os.mkfifo(fifo)  # reading would wait for a writer forever
+    with pytest.raises(ScenarioError, match="f.json: file: cannot read .not a regular file"):
+        load_scenario(fifo)
+
+
 def test_source_names_dict_errors() -> None:
     with pytest.raises(ScenarioError, match=r"^<dict>: start: must be a list of 3 numbers"):
         scenario_from_dict(edited(start=[0, 0]))
@@ -189,7 +205,7 @@ def test_duplicate_key(tmp_path: Path) -> None:
     path = tmp_path / "x.json"
     text = json.dumps(VALID)[:-1] + ', "buffer": 7}'
     path.write_text(text, encoding="utf-8")
-    with pytest.raises(ScenarioError, match='x.json: json: .*duplicate key "buffer"'):
+    with pytest.raises(ScenarioError, match='x.json: buffer: duplicate key'):
         load_scenario(path)
 
 
