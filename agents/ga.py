@@ -44,7 +44,7 @@ from agents.refine import (
     escalate,
     refine,
 )
-from agents.solver import make_solution
+from agents.solver import make_solution, seeded_rng
 from uav_spline_env.bspline import Spline, fit_control_points
 from uav_spline_env.cost import CostResult
 from uav_spline_env.problem import Problem
@@ -401,7 +401,7 @@ class GASolver:
 
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
-        res = run_ga(problem, self.config, np.random.default_rng(seed))
+        res = run_ga(problem, self.config, seeded_rng(seed))
         spline = problem.spline_from_knots(res.best)
         elapsed = time.perf_counter() - t0
         return make_solution(problem, self.name, spline, elapsed, res.evaluations, seed,
@@ -533,7 +533,7 @@ class GARefineSolver:
 
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
-        rng = np.random.default_rng(seed)
+        rng = seeded_rng(seed)
         best, history, evaluations = escalate(
             problem, lambda level: self._solve_at(level, rng), self.growth, self.max_growth,
             self.name, fallback=self.refine

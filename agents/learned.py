@@ -53,7 +53,7 @@ from agents.refine import (
     refine,
 )
 from agents.registry import SolverUnavailable
-from agents.solver import make_solution
+from agents.solver import make_solution, seeded_rng
 from uav_spline_env.bspline import Spline
 from uav_spline_env.config import SplineConfig
 from uav_spline_env.envs.scenario_source import N_BINS, PreparedScenario, prepare_problem
@@ -491,7 +491,7 @@ class PPOSolver:
 
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
-        spline, scored = self.best_spline(problem, np.random.default_rng(seed))
+        spline, scored = self.best_spline(problem, seeded_rng(seed))
         elapsed = time.perf_counter() - t0
         return make_solution(problem, self.name, spline, elapsed, scored, seed)
 
@@ -554,7 +554,7 @@ class PPORefineSolver(_PolicyGuided):
                 # More control points than the policy knows: chord knots, as chord+refine.
                 r = refine(level, level.spline_from_knots(level.chord_knots()), self.config)
                 return r, r.history, r.evaluations + 1
-            spline, scored = self.placer.best_spline(problem, np.random.default_rng(seed))
+            spline, scored = self.placer.best_spline(problem, seeded_rng(seed))
             starts = [spline]
             if self.include_chord:
                 starts.append(problem.spline_from_knots(problem.chord_knots()))
@@ -579,7 +579,7 @@ class PPOGASolver(_PolicyGuided):
 
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
-        rng = np.random.default_rng(seed)
+        rng = seeded_rng(seed)
         base, scored = self.placer.best_knots(problem, rng)
         init = initial_population(problem, self.ga.population, self.ga.init_scale, rng, base=base)
         res = run_ga(problem, self.ga, rng, initial=init)

@@ -24,7 +24,7 @@ import numpy as np
 
 from agents.ga import local_spacing
 from agents.registry import SolverUnavailable
-from agents.solver import make_solution
+from agents.solver import make_solution, seeded_rng
 from uav_spline_env.problem import Problem
 from uav_spline_env.solution import Solution
 
@@ -83,7 +83,7 @@ class CMAESSolver:
         spacing = local_spacing(x0)
         stds = spacing / spacing.mean()
         # cma seeds numpy's global generator; 0 would mean "from the clock".
-        cma_seed = int(np.random.default_rng(seed).integers(1, 2**31 - 1))
+        cma_seed = int(seeded_rng(seed).integers(1, 2**31 - 1))
         es = cma.CMAEvolutionStrategy(
             x0, self.sigma0 / (q + 1),
             {"popsize": self.popsize, "seed": cma_seed, "CMA_stds": stds, "verbose": -9,
@@ -137,7 +137,7 @@ class RandomSearchSolver:
 
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:
         t0 = time.perf_counter()
-        rng = np.random.default_rng(seed)
+        rng = seeded_rng(seed)
         base = problem.chord_knots()
         spacing = local_spacing(base)
         best_x = base

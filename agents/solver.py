@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from numbers import Integral
 from typing import Protocol
+
+import numpy as np
 
 from uav_spline_env.bspline import Spline
 from uav_spline_env.evaluation import evaluate
 from uav_spline_env.problem import Problem
 from uav_spline_env.solution import Solution
 
-__all__ = ["Solver", "make_solution"]
+__all__ = ["Solver", "make_solution", "seeded_rng"]
 
 
 class Solver(Protocol):
@@ -24,6 +27,15 @@ class Solver(Protocol):
     name: str
 
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution: ...
+
+
+def seeded_rng(seed: int) -> np.random.Generator:
+    """The generator of a solve's ``seed``: an integer >= 0 (``None`` would draw a fresh
+    stream each call, and a solver's result must follow from its seed), else ``ValueError``
+    naming it."""
+    if not isinstance(seed, Integral) or isinstance(seed, bool) or seed < 0:
+        raise ValueError(f"seed: must be an integer >= 0, got {seed!r}")
+    return np.random.default_rng(int(seed))
 
 
 def make_solution(

@@ -109,24 +109,33 @@ def _parse(name: str, text: str) -> object:
 def read_rows(path: str | os.PathLike) -> dict[tuple[str, str, int], dict[str, object]]:
     """Rows of a ``results.csv`` by :func:`row_key`, in file order; ``{}`` if it is missing.
 
-    Rows that lack a column or do not parse are skipped (they are recomputed).
+    Rows that lack a column, do not parse or hold undecodable bytes are skipped (compare
+    rebuilds them from their solution files, or runs them again).
     """
     path = Path(path)
     rows: dict[tuple[str, str, int], dict[str, object]] = {}
     if not path.is_file():
         return rows
-    # Undecodable bytes only spoil their rows (they fail to parse).
+    # An undecodable byte becomes U+FFFD: its row is dropped below, not kept under a name
+    # no run has.
     with open(path, newline="", encoding="utf-8", errors="replace") as fh:
         reader = csv.DictReader(fh)
-        try:
-            for raw in reader:
-                try:
-                    row = {name: _parse(name, raw[name]) for name in COLUMNS}
-                except (KeyError, TypeError, ValueError):
-                    continue
-                rows[row_key(row)] = row
-        except csv.Error as exc:  # e.g. a field over the csv module's size limit
-            logger.warning("%s: rows from line %d on skipped (%s)", path, reader.line_num, exc)
+        while True:
+            try:
+                raw = next(reader)
+            except StopIteration:
+                break
+            except csv.Error as exc:  # e.g. a field over the csv module's size limit
+                logger.warning("%s: a row near line %d skipped (%s)", path, reader.line_num,
+                               exc)
+                continue
+            try:
+                row = {name: _parse(name, raw[name]) for name in COLUMNS}
+            except (KeyError, TypeError, ValueError):
+                continue
+            if any("\ufffd" in str(row[name]) for name in ("scenario", "method")):
+                continue
+            rows[row_key(row)] = row
     return rows
 
 

@@ -19,6 +19,7 @@ import ast
 import functools
 import json
 import logging
+import math
 import platform
 import time
 from dataclasses import dataclass
@@ -57,18 +58,19 @@ _UNSUPPORTED_KEYS = ("env_wrapper", "frame_stack", "callback", "vec_env_wrapper"
 _SOURCE_KEYS = ("policy_kwargs", "replay_buffer_kwargs", "normalize")
 _SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
 
-#: Ranges of numeric hyperparameters SB3 takes unchecked (a bad one fails inside ``learn``):
-#: ``(low, high, low included)``.
+#: Ranges of numeric hyperparameters SB3 takes unchecked and fails on inside ``learn``
+#: (no epoch, a discount or mixing factor outside [0, 1], a negative weight or count):
+#: ``(low, high)``, both included.
 _RANGES = {
-    "gamma": (0.0, 1.0, False),
-    "gae_lambda": (0.0, 1.0, True),
-    "n_epochs": (1, None, True),
-    "ent_coef": (0.0, None, True),
-    "vf_coef": (0.0, None, True),
-    "max_grad_norm": (0.0, None, False),
-    "tau": (0.0, 1.0, False),
-    "buffer_size": (1, None, True),
-    "learning_starts": (0, None, True),
+    "gamma": (0.0, 1.0),
+    "gae_lambda": (0.0, 1.0),
+    "tau": (0.0, 1.0),
+    "n_epochs": (1, math.inf),
+    "ent_coef": (0.0, math.inf),
+    "vf_coef": (0.0, math.inf),
+    "max_grad_norm": (0.0, math.inf),
+    "buffer_size": (1, math.inf),
+    "learning_starts": (0, math.inf),
 }
 
 
@@ -290,21 +292,29 @@ def _check_constructor_keys(algo_cls, hp: dict[str, Any], path: Path | None) -> 
         )
 
 
-def _check_values(algo_cls, hp: dict[str, Any], where: str) -> None:
+def _check_values(algo_cls, hp: dict[str, Any], where: str) -> dict[str, Any]:
     """Refuse hyperparameters of the wrong type or range, before anything is written;
     ``where`` (``"FILE: ENV_ID"``) names the entry in errors.
 
-    A key's type is its constructor default's (a bool, an int or a float; SAC's
-    ``ent_coef`` may also be ``"auto"`` or ``"auto_<value>"``); :data:`_RANGES` bounds the
-    values SB3 would only trip over inside ``learn``.
+    A key's type is its constructor default's: a bool, an int (a whole float such as YAML's
+    ``!!float 1e6`` is taken, as an int) or a float (``max_grad_norm`` may be ``.inf``;
+    SAC's ``ent_coef`` may also be ``"auto"`` or ``"auto_<value>"``); ``train_freq`` is
+    SB3's to check (``n`` or ``[n, "episode"]``). :data:`_RANGES` bounds the values SB3
+    would only trip over inside ``learn``, and ``policy_kwargs.net_arch`` must list
+    positive layer sizes.
+
+    Returns
+    -------
+    dict
+        ``hp`` with whole floats of integer keys as ints.
     """
     import inspect
-    import math
     from numbers import Integral, Real
 
+    hp = dict(hp)
     params = inspect.signature(algo_cls.__init__).parameters
     for key, value in hp.items():
-        if key in _ZOO_KEYS or key in _SCHEDULE_KEYS or key not in params:
+        if key in _ZOO_KEYS or key in _SCHEDULE_KEYS or key not in params or key == "train_freq":
             continue
         default = params[key].default
         if key == "ent_coef" and isinstance(default, str) and isinstance(value, str):
@@ -312,26 +322,32 @@ def _check_values(algo_cls, hp: dict[str, Any], where: str) -> None:
                 raise InputError(f"{where}.{key}: expected a number or auto[_<value>], "
                                  f"got {value!r}")
             continue
+        number = isinstance(value, Real) and not isinstance(value, bool)
         if isinstance(default, bool):
             if not isinstance(value, bool):
                 raise InputError(f"{where}.{key}: expected true or false, got {value!r}")
             continue
-        if isinstance(default, Integral) and key != "train_freq":  # also [n, "episode"]
-            ok = isinstance(value, Integral) and not isinstance(value, bool)
-            kind = "an integer"
+        if isinstance(default, Integral):
+            if not (number and math.isfinite(value) and float(value).is_integer()):
+                raise InputError(f"{where}.{key}: expected an integer, got {value!r}")
+            hp[key] = value = int(value)
         elif isinstance(default, Real) or key == "ent_coef":
-            ok = (isinstance(value, Real) and not isinstance(value, bool)
-                  and math.isfinite(value))
-            kind = "a number"
+            if not (number and (math.isfinite(value) or key == "max_grad_norm")):
+                raise InputError(f"{where}.{key}: expected a number, got {value!r}")
         else:
             continue
-        if not ok:
-            raise InputError(f"{where}.{key}: expected {kind}, got {value!r}")
-        low, high, closed = _RANGES.get(key, (None, None, True))
-        if (low is not None and (value < low or (value == low and not closed))) or (
-                high is not None and value > high):
-            bound = f"{'>=' if closed else '>'} {low}" + (f" and <= {high}" if high else "")
+        low, high = _RANGES.get(key, (-math.inf, math.inf))
+        if not low <= value <= high:
+            bound = f">= {low:g}" + (f" and <= {high:g}" if high < math.inf else "")
             raise InputError(f"{where}.{key}: must be {bound}, got {value!r}")
+    arch = hp.get("policy_kwargs", {}).get("net_arch")
+    layers = list(arch.values()) if isinstance(arch, dict) else [arch]
+    for sizes in layers if arch is not None else ():
+        if not (isinstance(sizes, list | tuple) and all(
+                isinstance(n, Integral) and not isinstance(n, bool) and n > 0 for n in sizes)):
+            raise InputError(f"{where}.policy_kwargs: net_arch must list layer sizes > 0, got "
+                             f"{arch!r}")
+    return hp
 
 
 def _check_env_kwargs(env_id: str, hp: dict[str, Any], split: str, where: str) -> None:
@@ -446,9 +462,12 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         raw = _read_entry(hp_path, cfg.env_id)
         hp = parse_hyperparams(raw, f"{hp_path}: {cfg.env_id}")
     _check_constructor_keys(algo_cls, hp, hp_path)
-    _check_values(algo_cls, hp, f"{hp_path}: {cfg.env_id}")
+    # What the messages call the entry: the file's env id, or a resumed run's record.
+    where = f"{hp_path}: hyperparams" if hp_path == out / "config.json" else (
+        f"{hp_path}: {cfg.env_id}")
+    hp = _check_values(algo_cls, hp, where)
     split = _training_split(hp, hp_path)
-    _check_env_kwargs(cfg.env_id, hp, split, f"{hp_path}: {cfg.env_id}")
+    _check_env_kwargs(cfg.env_id, hp, split, where)
     record = _recordable(raw, hp)
     # Small MLPs: one thread is fastest and leaves the other cores to the env workers.
     torch.set_num_threads(1)
@@ -525,9 +544,8 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
                 tensorboard_log=str(out / "tb"),
                 **ctor,
             )
-        except (TypeError, ValueError, AssertionError, RuntimeError) as exc:
-            # A value of the wrong type or range in the user's file (torch raises
-            # RuntimeError for a negative layer size); nothing written yet.
+        except (TypeError, ValueError, AssertionError) as exc:
+            # A value of the wrong type or range in the user's file; nothing written yet.
             venv.close()
             eval_env.close()
             raise InputError(f"{hp_path}: {cfg.env_id}: {type(exc).__name__}: {exc}") from None
@@ -741,6 +759,11 @@ def run(args: argparse.Namespace) -> int:
 
     if args.env_id not in gymnasium.registry:
         raise InputError(f"--env: {args.env_id!r} is not a registered environment")
+    from uav_spline_env.scenarios import SPLITS
+
+    if args.eval_episodes > len(SPLITS["test"]):  # the evaluation bank is drawn from it
+        raise InputError(f"--eval-episodes: at most {len(SPLITS['test'])} (the test split's "
+                         f"scenarios), got {args.eval_episodes}")
     cfg = TrainConfig(
         algo=args.algo,
         env_id=args.env_id,

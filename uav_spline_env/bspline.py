@@ -78,6 +78,9 @@ class Spline:
                 f"({n + k + 1},)"
             )
         _check_knots(t, k)
+        if not np.isfinite(c).all():
+            i = int(np.flatnonzero(~np.isfinite(c).all(axis=1))[0])
+            raise ValueError(f"control_points[{i}]: must be finite, got {c[i].tolist()}")
 
     @property
     def n_control(self) -> int:
@@ -90,12 +93,30 @@ class Spline:
         k = self.degree
         return self.knots[k + 1 : len(self.knots) - k - 1]
 
-    def __call__(self, u: np.ndarray, nu: int = 0) -> np.ndarray:
-        """Evaluate the ``nu``-th derivative at parameters ``u`` (shape ``(N,)``) -> ``(N, 3)``."""
-        u = np.atleast_1d(np.asarray(u, dtype=float))
+    def __call__(self, u: float | np.ndarray, nu: int = 0) -> np.ndarray:
+        """Evaluate the ``nu``-th derivative at parameters ``u``, as scipy's ``BSpline`` does.
+
+        Parameters
+        ----------
+        u : float or ndarray, any shape
+            Parameters; outside [0, 1] the end polynomials are extended.
+        nu : int
+            Derivative order, >= 0.
+
+        Returns
+        -------
+        ndarray, shape ``u.shape + (3,)``
+            m (per unit of ``u`` to the ``nu`` for derivatives).
+        """
+        if not isinstance(nu, (int, np.integer)) or isinstance(nu, bool) or nu < 0:
+            raise ValueError(f"nu: must be an integer >= 0, got {nu!r}")
+        u = np.asarray(u, dtype=float)
+        flat = u.reshape(-1)
         if nu > self.degree:
-            return np.zeros((len(u), 3))
-        return basis_matrices(self.knots, u, self.degree, nu)[nu] @ self.control_points
+            out = np.zeros((len(flat), 3))
+        else:
+            out = basis_matrices(self.knots, flat, self.degree, nu)[nu] @ self.control_points
+        return out.reshape(u.shape + (3,))
 
     def to_scipy(self) -> BSpline:
         """The same curve as a :class:`scipy.interpolate.BSpline`."""

@@ -6,10 +6,47 @@ The defaults describe a small multirotor flying the paper's 2000 x 2000 x 500 m 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields, replace
-from numbers import Integral
+from numbers import Integral, Real
 
-__all__ = ["PRESETS", "CostConfig", "CostWeights", "SplineConfig", "UavLimits", "preset"]
+__all__ = [
+    "PRESETS",
+    "CostConfig",
+    "CostWeights",
+    "SplineConfig",
+    "UavLimits",
+    "check_integer",
+    "check_number",
+    "preset",
+]
+
+
+def check_integer(name: str, value: object, low: int, high: int) -> int:
+    """``value`` as an int in ``[low, high]``, else ``ValueError`` naming ``name``.
+
+    For settings given as plain arguments (an env's kwargs, often read from YAML): an
+    integral float such as ``4096.0`` is taken; ``2.5``, ``True``, ``"2"`` or NaN are not
+    (``int()`` would truncate or fail without naming the setting).
+    """
+    ok = isinstance(value, Integral) and not isinstance(value, bool)
+    if not ok and isinstance(value, Real) and not isinstance(value, bool):
+        ok = math.isfinite(value) and float(value).is_integer()
+    if not ok or not low <= int(value) <= high:
+        raise ValueError(f"{name} must be an integer in {low}..{high}, got {value!r}")
+    return int(value)
+
+
+def check_number(name: str, value: object, low: float, high: float = math.inf, *,
+                 low_open: bool = True) -> float:
+    """``value`` as a finite float above ``low`` (or equal, without ``low_open``) and at most
+    ``high``, else ``ValueError`` naming ``name``."""
+    ok = isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
+    if not ok or not (low < value if low_open else low <= value) or value > high:
+        lower = f"{'>' if low_open else '>='} {low:g}"
+        bound = lower if high == math.inf else f"{lower} and <= {high:g}"
+        raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
+    return float(value)
 
 
 def _positive(config: object, *names: str, unbounded: bool = False) -> None:

@@ -36,6 +36,7 @@ import logging
 import math
 import numbers
 import os
+import stat
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -344,12 +345,15 @@ class _Duplicated(dict):
     duplicate: str
 
 
-def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict:
+def _no_duplicates(pairs: list[tuple[str, Any]], repeats: list[str]) -> dict:
+    """A JSON object as a dict; one that repeats a key is marked, and the key noted in
+    ``repeats``."""
     seen: dict[str, Any] = {}
     for key, value in pairs:
         if key in seen:
             marked = _Duplicated(pairs)
             marked.duplicate = key
+            repeats.append(key)
             return marked
         seen[key] = value
     return seen
@@ -388,27 +392,30 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
         Unreadable file, invalid JSON (including duplicate keys) or any validation failure.
     """
     source = str(path)
-    if Path(path).exists() and not Path(path).is_file() and not Path(path).is_dir():
-        # A FIFO or device would block or stream forever.
-        raise ScenarioError(f"{source}: file: cannot read (not a regular file)")
     try:
+        mode = os.stat(path).st_mode
+        if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
+            # A FIFO or device would block or stream forever.
+            raise ScenarioError(f"{source}: file: cannot read (not a regular file)")
         text = Path(path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
         raise ScenarioError(f"{source}: file: cannot read ({reason})") from None
+    repeats: list[str] = []
     try:
-        data = json.loads(text, object_pairs_hook=_no_duplicates)
+        data = json.loads(text, object_pairs_hook=functools.partial(_no_duplicates,
+                                                                    repeats=repeats))
     except json.JSONDecodeError as exc:
         raise ScenarioError(
             f"{source}: json: invalid JSON at line {exc.lineno}, column {exc.colno} ({exc.msg})"
         ) from None
     except (ValueError, RecursionError) as exc:
         raise ScenarioError(f"{source}: json: invalid JSON ({exc})") from None
-    try:
-        repeated = _duplicate_field(data)
-    except RecursionError:
-        raise ScenarioError(f"{source}: json: invalid JSON (nested too deeply)") from None
-    if repeated is not None:
+    if repeats:  # where it is: looked for only then (a walk of 20,000 waypoints costs)
+        try:
+            repeated = _duplicate_field(data)
+        except RecursionError:
+            raise ScenarioError(f"{source}: json: invalid JSON (nested too deeply)") from None
         raise ScenarioError(f"{source}: {repeated}: duplicate key (each field once)")
     scenario = scenario_from_dict(data, source=source)
     logger.debug(

@@ -67,6 +67,9 @@ class Problem:
         wp = np.array(self.waypoints, dtype=float)
         if wp.ndim != 2 or wp.shape[1] != 3 or len(wp) < 2:
             raise ValueError(f"waypoints must be (W >= 2, 3), got {wp.shape}")
+        bad = np.flatnonzero(~np.isfinite(wp).all(axis=1))
+        if len(bad):
+            raise ValueError(f"waypoints[{bad[0]}]: must be finite, got {wp[bad[0]].tolist()}")
         wp.setflags(write=False)
         object.__setattr__(self, "waypoints", wp)
         params = parameterize(wp, self.spline.parameterization)

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from uav_spline_env.bspline import Spline
+from uav_spline_env.cost import TERMS
 from uav_spline_env.evaluation import Evaluation
 from uav_spline_env.io import write_text_atomic
 from uav_spline_env.metrics import Metrics
@@ -103,8 +104,15 @@ class Solution:
         ValueError
             A field of the wrong type (a number written as text, say), named in the message.
         """
-        m = dict(data["metrics"])
+        if not isinstance(data, dict):
+            raise ValueError(f"top level: must be a JSON object, got {type(data).__name__}")
+        for name in ("scenario", "method"):
+            if not isinstance(data[name], str):
+                raise ValueError(f"{name}: must be a string, got {data[name]!r}")
+        m = dict(_mapping(data["metrics"], "metrics"))
         compute_time = _number(m.pop("compute_time_s", 0.0), "metrics.compute_time_s")
+        if compute_time < 0:
+            raise ValueError(f"metrics.compute_time_s: must be >= 0, got {compute_time!r}")
         for f in fields(Metrics):
             if f.name not in m:
                 raise KeyError(f"metrics.{f.name}")
@@ -115,9 +123,14 @@ class Solution:
             else:
                 m[f.name] = _number(m[f.name], f"metrics.{f.name}")
         metrics = Metrics(**m)
+        cost = _mapping(data["cost"], "cost")
+        terms = _mapping(cost["terms"], "cost.terms")
+        if sorted(terms) != sorted(TERMS):
+            raise ValueError(f"cost.terms: must name the terms {', '.join(TERMS)}, got "
+                             f"{', '.join(terms) or 'none'}")
         evaluation = Evaluation(
-            total=_number(data["cost"]["total"], "cost.total"),
-            terms={k: _number(v, f"cost.terms.{k}") for k, v in data["cost"]["terms"].items()},
+            total=_number(cost["total"], "cost.total"),
+            terms={k: _number(terms[k], f"cost.terms.{k}") for k in TERMS},
             metrics=metrics,
         )
         spline = Spline(_numbers(data["knots"], "knots"),
@@ -133,7 +146,7 @@ class Solution:
             spline=spline,
             evaluation=evaluation,
             compute_time_s=compute_time,
-            evaluations=_integer(data.get("evaluations", 0), "evaluations"),
+            evaluations=_integer(data.get("evaluations", 0), "evaluations", least=0),
             seed=None if seed is None else _integer(seed, "seed"),
             history=tuple(_number(v, f"history[{i}]")
                           for i, v in enumerate(data.get("history", ()))),
@@ -148,16 +161,28 @@ def _number(value: object, name: str) -> float:
     return float(value)
 
 
-def _integer(value: object, name: str) -> int:
-    """``value`` if it is a JSON integer."""
+def _integer(value: object, name: str, least: int | None = None) -> int:
+    """``value`` if it is a JSON integer (and >= ``least``, when given)."""
     if isinstance(value, bool) or not isinstance(value, int):
         raise ValueError(f"{name}: must be an integer, got {value!r}")
+    if least is not None and value < least:
+        raise ValueError(f"{name}: must be >= {least}, got {value!r}")
+    return value
+
+
+def _mapping(value: object, name: str) -> dict:
+    """``value`` if it is a JSON object."""
+    if not isinstance(value, dict):
+        raise ValueError(f"{name}: must be a JSON object, got {str(value)[:60]}")
     return value
 
 
 def _numbers(value: object, name: str) -> np.ndarray:
     """A (nested) list of JSON numbers as a float array."""
-    arr = np.asarray(value)
+    try:
+        arr = np.asarray(value)
+    except ValueError:  # a ragged list
+        arr = np.asarray(None)
     if arr.dtype.kind not in "iuf":
         raise ValueError(f"{name}: must be a list of numbers, got {str(value)[:60]}")
     return arr.astype(float)

@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from agents.registry import make_solver
 from agents.solver import make_solution
 from uav_spline_env.evaluation import evaluate
 from uav_spline_env.problem import Problem
@@ -56,3 +57,15 @@ def test_a_polyline_solution_is_scored_as_a_polyline(problem):
     assert sol.spline.degree == 1
     assert sol.evaluation.metrics.length_m == pytest.approx(problem.raw_length_m, rel=1e-9)
     assert sol.evaluation.collision_free
+
+
+@pytest.mark.parametrize("method", ["ga", "ga+refine", "random", "cmaes", "ppo", "ppo+refine",
+                                    "ppo+ga"])
+def test_a_seeded_solver_refuses_a_seed_that_is_no_seed(problem, method):
+    if method == "cmaes":
+        pytest.importorskip("cma")
+    solver = make_solver(method)
+    # None drew a fresh stream per call (two GA runs differed); -1 failed inside numpy.
+    for seed in (None, -1, True, 1.5):
+        with pytest.raises(ValueError, match="seed: must be an integer >= 0"):
+            solver.solve(problem, seed=seed)

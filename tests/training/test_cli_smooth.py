@@ -131,5 +131,17 @@ def test_ctrl_c_before_a_command_starts_is_one_line_and_130(monkeypatch, capsys)
         raise KeyboardInterrupt
 
     monkeypatch.setattr(training.cli, "build_parser", interrupted)
-    assert main(["compare"]) == 130
-    assert capsys.readouterr().err == "uav-spline: interrupted\n"
+    try:
+        code = main(["compare"])
+    except KeyboardInterrupt:  # escaping, it would stop the whole test session
+        pytest.fail("Ctrl-C before the command escaped main()")
+    assert code == 130 and capsys.readouterr().err == "uav-spline: interrupted\n"
+
+
+def test_a_line_break_in_a_file_name_stays_on_the_error_line(tmp_path, capsys):
+    folder = tmp_path / "odd"
+    folder.mkdir()
+    (folder / "a\nb.json").write_text('{"buffer": -1}')
+    assert main(["compare", "--scenarios", str(folder), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and "a\\nb.json" in err

@@ -219,7 +219,8 @@ def test_an_out_folder_that_cannot_take_the_results_exits_2_before_any_run(
     assert sorted(p.name for p in out.iterdir()) == [name]  # no run was made
 
 
-@pytest.mark.parametrize("damage", [b"\xff\xfe\x00garbage\n", b"a," + b"x" * 200_000 + b"\n"])
+@pytest.mark.parametrize("damage", [b"\xff\xfe\x00garbage\n", b"a," + b"x" * 200_000 + b"\n"],
+                         ids=["undecodable", "oversized"])
 def test_a_damaged_results_csv_is_rebuilt(scenario_dir, tmp_path, damage):
     out = tmp_path / "run"
     assert _compare(scenario_dir, out) == 0
@@ -228,6 +229,30 @@ def test_a_damaged_results_csv_is_rebuilt(scenario_dir, tmp_path, damage):
     # The rows come back from the solution files (the results' ground truth).
     assert _compare(scenario_dir, out) == 0
     assert _csv(out / "results.csv") == expected
+
+
+def test_names_the_font_lacks_give_no_warnings_in_the_figures(tmp_path, recwarn):
+    folder = tmp_path / "names"
+    folder.mkdir()
+    save_scenario(dataclasses.replace(wall_gap(), name="drone \U0001F681 path"),
+                  folder / "x.json")
+    assert main(["compare", "--scenarios", str(folder), "--methods", "chord", "--workers", "1",
+                 "--out", str(tmp_path / "o")]) == 0
+    assert list((tmp_path / "o" / "figures").glob("*paths.png"))
+    assert not [w for w in recwarn if "Glyph" in str(w.message)]
+
+
+def test_a_damaged_row_costs_only_itself(scenario_dir, tmp_path):
+    out = tmp_path / "run"
+    assert _compare(scenario_dir, out, "polyline,uniform,chord") == 0
+    lines = (out / "results.csv").read_bytes().splitlines(keepends=True)
+    assert len(lines) == 4  # the header and a row per method
+    bad = lines[2].replace(b"uniform", b"unif\xffrm")  # an undecodable name: no run has it
+    huge = b"x," * 3 + b"y" * 200_000 + b"\n"  # over the csv module's field limit
+    (out / "results.csv").write_bytes(lines[0] + huge + bad + lines[1] + lines[3])
+    # A run of one method keeps the rows of the others (their files are not re-read).
+    assert _compare(scenario_dir, out, "chord") == 0
+    assert sorted(r["method"] for r in _csv(out / "results.csv")) == ["chord", "polyline"]
 
 
 def test_unregistered_methods_are_left_out_of_the_default_list(monkeypatch, caplog):

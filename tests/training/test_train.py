@@ -3,6 +3,7 @@
 import json
 import multiprocessing
 import pickle
+import re
 import shutil
 from pathlib import Path
 
@@ -231,10 +232,10 @@ def test_train_rejects_bad_input(tmp_path, capsys):
                           ("UavSplinePlace-v0: {normalize_advantage: 1}",
                            "normalize_advantage: expected true or false"),
                           ("UavSplinePlace-v0: {policy_kwargs: 'dict(net_arch=[-1])'}",
-                           "negative dimension"),
+                           "net_arch must list layer sizes > 0"),
                           # The env's own checks, in this process (not in a worker).
                           ("UavSplinePlace-v0: {env_kwargs: {bank_size: -1}}",
-                           "env_kwargs: bank_size must be in"),
+                           "env_kwargs: bank_size must be an integer in"),
                           ("UavSplinePlace-v0: {env_kwargs: {alpha: -3}}", "env_kwargs: alpha"),
                           ("UavSplinePlace-v0: {env_kwargs: {foo: 1}}",
                            "unexpected keyword argument 'foo'")]:
@@ -326,6 +327,35 @@ def test_a_stopped_run_saves_a_checkpoint_and_exits_cleanly(tmp_path: Path, to_g
     ckpt = sorted(out.glob("checkpoints/model_*_steps.zip"))
     assert ckpt and (out / "checkpoints" / ckpt[-1].name.replace(
         "model_", "model_vecnormalize_").replace(".zip", ".pkl")).exists()
+
+
+def test_value_checks_take_what_sb3_and_rl_zoo3_take():
+    from stable_baselines3 import PPO, SAC
+
+    from training.train import _check_values
+
+    # rl-zoo3 style: whole floats for counts, a train_freq pair, learned entropy, no KL target.
+    sac = _check_values(SAC, {"train_freq": [1, "episode"], "learning_starts": 1e3,
+                              "buffer_size": 1e6, "ent_coef": "auto_0.1", "gamma": 0.0,
+                              "tau": 0.0, "use_sde": True, "gradient_steps": -1}, "x")
+    assert sac["learning_starts"] == 1000 and type(sac["buffer_size"]) is int
+    assert sac["train_freq"] == [1, "episode"]
+    ppo = _check_values(PPO, {"max_grad_norm": float("inf"), "target_kl": None, "gamma": 1.0,
+                              "policy_kwargs": {"net_arch": {"pi": [64], "vf": [64, 64]}}}, "x")
+    assert ppo["max_grad_norm"] == float("inf")
+    for hp, message in [({"buffer_size": 2.5}, "x.buffer_size: expected an integer"),
+                        ({"gamma": 1.5}, "x.gamma: must be >= 0 and <= 1"),
+                        ({"ent_coef": "auto"}, "x.ent_coef: expected a number"),
+                        ({"policy_kwargs": {"net_arch": [64, 0]}}, "net_arch must list layer"),
+                        ({"policy_kwargs": {"net_arch": {"pi": [-1]}}}, "net_arch must list")]:
+        with pytest.raises(InputError, match=re.escape(message)):
+            _check_values(SAC if "buffer_size" in hp else PPO, hp, "x")
+
+
+def test_eval_episodes_beyond_the_test_split_exit_2(tmp_path, capsys):
+    assert main(["train", "--eval-episodes", "2000", "--out", str(tmp_path / "r")]) == 2
+    assert "--eval-episodes: at most 1000" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
 
 
 def test_resume_refuses_a_damaged_run_in_one_line(tmp_path: Path, capsys):

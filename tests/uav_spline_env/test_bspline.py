@@ -129,6 +129,28 @@ def test_spline_call_and_to_scipy():
         Spline(t, np.zeros((9, 3)))
 
 
+def test_spline_call_takes_parameters_of_any_shape_as_scipy_does():
+    rng = np.random.default_rng(5)
+    s = Spline(_random_knots(rng, 1, 6)[0], rng.normal(size=(10, 3)))
+    ref = s.to_scipy()
+    for u in (0.3, np.float64(1.2), np.array([0.1]), rng.uniform(-0.2, 1.2, (2, 3))):
+        for nu in (0, 1, 3, 4):
+            got = s(u, nu)
+            assert got.shape == np.shape(ref(u, nu=nu))
+            np.testing.assert_allclose(got, ref(u, nu=nu), atol=1e-9)
+    for nu in (-1, 1.5, True):
+        with pytest.raises(ValueError, match="nu: must be an integer >= 0"):
+            s(0.5, nu)
+
+
+def test_spline_refuses_non_finite_control_points():
+    t = _random_knots(np.random.default_rng(6), 1, 6)[0]
+    c = np.zeros((10, 3))
+    c[4, 1] = np.nan
+    with pytest.raises(ValueError, match=r"control_points\[4\]: must be finite"):
+        Spline(t, c)
+
+
 @pytest.mark.parametrize(
     ("edit", "message"),
     [

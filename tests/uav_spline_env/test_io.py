@@ -6,6 +6,8 @@ import copy
 import json
 import math
 import os
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -159,6 +161,13 @@ def test_a_repeated_key_is_named_by_its_field_path(tmp_path: Path) -> None:
 def test_a_file_that_is_no_regular_file_is_refused_without_blocking(tmp_path: Path) -> None:
     fifo = tmp_path / "f.json"
     os.mkfifo(fifo)  # reading would wait for a writer forever
+
+    def writer() -> None:  # so that a loader that reads it fails this test instead of hanging
+        time.sleep(5)
+        with open(fifo, "w") as fh:
+            fh.write("{}")
+
+    threading.Thread(target=writer, daemon=True).start()
     with pytest.raises(ScenarioError, match="f.json: file: cannot read .not a regular file"):
         load_scenario(fifo)
 

@@ -36,6 +36,13 @@ def test_bad_waypoints_are_refused(waypoints):
         Problem(wall_gap(), waypoints)
 
 
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_non_finite_waypoints_are_refused(bad):
+    # Solvers returned J = nan with collision_free True from such a track.
+    with pytest.raises(ValueError, match=r"waypoints\[1\]: must be finite"):
+        Problem(wall_gap(), [[5, 5, 10], [50, bad, 10], [95, 90, 20]])
+
+
 def test_unknown_parameterization_is_refused():
     with pytest.raises(ValueError, match="unknown parameterization 'bogus'"):
         Problem(wall_gap(), _track(), SplineConfig(parameterization="bogus"))

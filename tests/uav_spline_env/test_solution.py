@@ -53,6 +53,14 @@ def test_round_trip_and_scipy_reproduces_the_curve(solution, tmp_path):
         (lambda d: d.update(knots=[2 * t for t in d["knots"]]), "knots: must start with"),
         (lambda d: d.update(control_points=[p[:2] for p in d["control_points"]]),
          "control_points: must be (n, 3)"),
+        (lambda d: d["control_points"][3].pop(), "control_points: must be a list of numbers"),
+        (lambda d: d.update(scenario=5), "scenario: must be a string"),
+        (lambda d: d.update(method=[1]), "method: must be a string"),
+        (lambda d: d.update(metrics=[1]), "metrics: must be a JSON object"),
+        (lambda d: d.update(cost="3"), "cost: must be a JSON object"),
+        (lambda d: d["cost"].update(terms={}), "cost.terms: must name the terms"),
+        (lambda d: d.update(evaluations=-5), "evaluations: must be >= 0"),
+        (lambda d: d["metrics"].update(compute_time_s=-1), "metrics.compute_time_s: must be >= 0"),
     ],
 )
 def test_a_damaged_file_is_refused_naming_it_and_the_field(solution, tmp_path, edit, message):
@@ -64,4 +72,7 @@ def test_a_damaged_file_is_refused_naming_it_and_the_field(solution, tmp_path, e
         read_solution(path)
     path.write_text("{trunc")
     with pytest.raises(SolutionError, match="cannot read"):
+        read_solution(path)
+    path.write_text("[1]")
+    with pytest.raises(SolutionError, match="top level: must be a JSON object"):
         read_solution(path)

@@ -32,7 +32,7 @@ from typing import Union
 import numpy as np
 from numba import njit
 
-from uav_spline_env.config import CostConfig, SplineConfig, preset
+from uav_spline_env.config import CostConfig, SplineConfig, check_integer, preset
 from uav_spline_env.cost import TERMS, CostResult
 from uav_spline_env.io import load_scenario, scenario_from_dict
 from uav_spline_env.problem import Problem
@@ -63,6 +63,8 @@ ScenarioLike = Union[Scenario, Mapping, str, os.PathLike]  # noqa: UP007 - runti
 
 #: Default number of parameter bins of the per-bin observation features.
 N_BINS = 16
+#: Most bins (the observation grows with them).
+MAX_BINS = 1000
 
 #: Per-bin features of the raw path, in column order.
 PATH_FEATURES = ("turn", "density", "clearance")
@@ -542,18 +544,14 @@ class ScenarioSource:
     ) -> None:
         self.spline = spline or SplineConfig()
         self.cost = cost or CostConfig()
-        if int(n_bins) < 1:
-            raise ValueError(f"n_bins must be >= 1, got {n_bins!r}")
-        self.n_bins = int(n_bins)
+        self.n_bins = check_integer("n_bins", n_bins, 1, MAX_BINS)
         self._items: list[ScenarioLike | int]
         if scenarios is None:
             if split not in SPLITS:
                 raise ValueError(f"split must be one of {', '.join(sorted(SPLITS))}, got "
                                  f"{split!r}")
             seeds = SPLITS[split]
-            if not 1 <= int(bank_size) <= len(seeds):
-                raise ValueError(f"bank_size must be in 1..{len(seeds)}, got {bank_size!r}")
-            self._items = list(seeds[: int(bank_size)])
+            self._items = list(seeds[: check_integer("bank_size", bank_size, 1, len(seeds))])
         elif isinstance(scenarios, str | os.PathLike):
             # A folder, a file or a suite name: the rule of ``uav-spline compare --scenarios``.
             self._items = [s for s, _ in scenario_sources(scenarios)]

@@ -14,7 +14,7 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from uav_spline_env.bspline import Spline, evaluate_batch
-from uav_spline_env.config import CostConfig, SplineConfig
+from uav_spline_env.config import CostConfig, SplineConfig, check_integer, check_number
 from uav_spline_env.cost import TERMS
 from uav_spline_env.envs.scenario_source import (
     N_BINS,
@@ -55,6 +55,11 @@ INFO_METRICS = ("final", "always", "never")
 REWARD_CLIP = 10.0
 #: Default episode length (the ``horizon`` kwarg).
 DEFAULT_HORIZON = 50
+#: Upper limits of the envs' sizes and steps: far beyond use, short of exhausting memory or
+#: overflowing a float (an offset's limit is the scenario files' coordinate limit).
+MAX_CONTROL_POINTS = 1000
+MAX_HORIZON = 1_000_000
+MAX_OFFSET_M = 1e7
 #: Curve samples drawn by ``render``.
 _RENDER_SAMPLES = 400
 
@@ -157,14 +162,19 @@ def check_action(action: Any, shape: tuple[int, ...], name: str = "action") -> n
     actions to the wrong envs), except a batch of one, ``(1, *shape)``, as a policy returns
     it. ``name`` is what the message calls it (``"actions"`` for a batch, ``shape (N, A)``).
     """
-    a = np.asarray(action, dtype=np.float64)
+    a = np.asarray(action)
+    if a.dtype.kind not in "iuf":  # a complex part would be dropped, a string fail unnamed
+        raise ValueError(f"{name} must hold real numbers, got {a.dtype} values")
+    a = a.astype(np.float64, copy=False)
     if a.shape != shape:
         if a.shape != (1, *shape):
             raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
         a = a[0]
     # A finite sum means every entry is finite (the cheap test); otherwise look closer, since
     # huge finite entries can also overflow the sum.
-    if not math.isfinite(a.sum()):
+    with np.errstate(over="ignore"):  # huge finite entries: their sum may overflow
+        total = a.sum()
+    if not math.isfinite(total):
         bad = np.flatnonzero(~np.isfinite(a.ravel()))
         if len(bad):
             at = np.unravel_index(int(bad[0]), shape)
@@ -205,9 +215,8 @@ class SplineEnvBase(gym.Env[np.ndarray, np.ndarray], ABC):
             raise ValueError(f"reward_mode must be one of {reward_modes}, got {reward_mode!r}")
         if info_metrics not in INFO_METRICS:
             raise ValueError(f"info_metrics must be one of {INFO_METRICS}, got {info_metrics!r}")
-        n_control = int(n_control)
-        if n_control < 5:
-            raise ValueError(f"n_control must be >= 5 (one interior knot), got {n_control}")
+        # At least one interior knot; at most what the envs' observation stays small for.
+        n_control = check_integer("n_control", n_control, 5, MAX_CONTROL_POINTS)
         self.render_mode = render_mode
         self.reward_mode = reward_mode
         self.info_metrics = info_metrics
@@ -219,7 +228,7 @@ class SplineEnvBase(gym.Env[np.ndarray, np.ndarray], ABC):
             cost=cost_config_from(cost),
             n_bins=n_bins,
         )
-        self.n_bins = int(n_bins)
+        self.n_bins = self.source.n_bins
         self.n_control = n_control
         self.n_interior = n_control - 4  # cubic: q = n - degree - 1
         self.entry: PreparedScenario | None = None
@@ -230,6 +239,8 @@ class SplineEnvBase(gym.Env[np.ndarray, np.ndarray], ABC):
     def _select(self, options: dict[str, Any] | None) -> PreparedScenario:
         """The episode's scenario: ``options["scenario"]``, ``["problem"]``, ``["index"]`` or a
         draw."""
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"reset options must be a dict, got {options!r}")
         options = dict(options or {})
         given = {k: options.pop(k) for k in ("scenario", "problem", "index") if k in options}
         if options:
@@ -251,10 +262,9 @@ class SplineEnvBase(gym.Env[np.ndarray, np.ndarray], ABC):
                 )
             return prepare_problem(problem, self.n_bins)
         if "index" in given:
-            index = given["index"]
-            if not 0 <= int(index) < len(self.source):
-                raise ValueError(f"index must be in 0..{len(self.source) - 1}, got {index!r}")
-            return self.source[int(index)]
+            index = check_integer("reset option 'index'", given["index"], 0,
+                                  len(self.source) - 1)
+            return self.source[index]
         return self.source.sample(self.np_random)
 
     @property
@@ -497,17 +507,13 @@ class UavSplineEnv(SplineEnvBase):
         )
         if action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
-        if not 0.0 < knot_step_fraction <= 1.0:
-            raise ValueError(f"knot_step_fraction must be in (0, 1], got {knot_step_fraction!r}")
-        if not (max_offset_step_m > 0 and max_offset_m > 0):
-            raise ValueError("max_offset_step_m and max_offset_m must be > 0")
-        if int(horizon) < 1:
-            raise ValueError(f"horizon must be >= 1, got {horizon!r}")
         self.action_mode = action_mode
-        self.knot_step_fraction = float(knot_step_fraction)
-        self.max_offset_step_m = float(max_offset_step_m)
-        self.max_offset_m = float(max_offset_m)
-        self.horizon = int(horizon)
+        self.knot_step_fraction = check_number("knot_step_fraction", knot_step_fraction, 0.0, 1.0)
+        # Finite: an infinite step times a zero action is NaN.
+        self.max_offset_step_m = check_number("max_offset_step_m", max_offset_step_m, 0.0,
+                                              MAX_OFFSET_M)
+        self.max_offset_m = check_number("max_offset_m", max_offset_m, 0.0, MAX_OFFSET_M)
+        self.horizon = check_integer("horizon", horizon, 1, MAX_HORIZON)
         self._moves_knots = action_mode in ("knots", "both")
         self._moves_points = action_mode in ("control_points", "both")
         q, B = self.n_interior, self.n_bins

@@ -12,7 +12,7 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from uav_spline_env.bspline import Spline, rescale_gaps
-from uav_spline_env.config import CostConfig
+from uav_spline_env.config import CostConfig, check_number
 from uav_spline_env.cost import TERMS
 from uav_spline_env.envs.scenario_source import (
     GAP_FEATURES,
@@ -46,12 +46,15 @@ __all__ = [
 #: Default log-scale of the gap residuals: a gap can shrink or grow by up to ``e`` (before
 #: renormalisation), so two gaps' ratio can change by up to ``e**2`` (about 7.4).
 DEFAULT_ALPHA = 1.0
+#: Largest alpha: beyond it ``exp(alpha)`` of a full action leaves the range where the
+#: renormalised gaps are exact (it overflows at about 709).
+MAX_ALPHA = 50.0
 
 
 def _base_knots(problem: Problem, alpha: float, base_knots: np.ndarray | None) -> np.ndarray:
     """The action map's base knots (default the chord-length ones), after checking alpha."""
-    if not alpha > 0:
-        raise ValueError(f"alpha must be > 0, got {alpha!r}")
+    if not 0 < alpha <= MAX_ALPHA:
+        raise ValueError(f"alpha must be in (0, {MAX_ALPHA:g}], got {alpha!r}")
     return problem.chord_knots() if base_knots is None else np.asarray(base_knots, dtype=float)
 
 
@@ -297,9 +300,7 @@ class UavSplinePlaceEnv(SplineEnvBase):
             info_metrics,
             reward_modes=("cost", "linear"),
         )
-        if not (math.isfinite(alpha) and alpha > 0):
-            raise ValueError(f"alpha must be a finite number > 0, got {alpha!r}")
-        self.alpha = float(alpha)
+        self.alpha = check_number("alpha", alpha, 0.0, MAX_ALPHA)
         q, B = self.n_interior, self.n_bins
         self.action_space = spaces.Box(-1.0, 1.0, (q + 1,), dtype=np.float32)
         self.obs_layout: dict[str, slice] = observation_layout(q, B)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pickle
+import re
 import subprocess
 import sys
 import warnings
@@ -146,8 +147,11 @@ def test_reset_options_pin_scenario(make_env, tmp_path) -> None:
     assert info["scenario"] == paper_like(TRAIN_SEEDS[1]).name
     with pytest.raises(ValueError, match="unknown reset option"):
         env.reset(options={"scenaro": sc})
-    with pytest.raises(ValueError, match="index"):
-        env.reset(options={"index": 5})
+    for index in (5, 1.7, True, "a", float("nan")):  # 1.7 was taken as 1, True as 1
+        with pytest.raises(ValueError, match="reset option 'index' must be an integer"):
+            env.reset(options={"index": index})
+    with pytest.raises(ValueError, match="reset options must be a dict"):
+        env.reset(options=[1])
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -223,6 +227,37 @@ def test_bad_kwargs() -> None:
         UavSplineEnv(cost="fast")
 
 
+@pytest.mark.parametrize("kwargs, needle", [
+    # Truncated or failing inside numpy before: each is named, whatever the type.
+    ({"n_control": 5.7}, "n_control must be an integer"),
+    ({"n_control": float("nan")}, "n_control must be an integer"),
+    ({"n_control": 10**6}, "n_control must be an integer in 5..1000"),
+    ({"horizon": 2.7}, "horizon must be an integer"),
+    ({"horizon": float("inf")}, "horizon must be an integer"),
+    ({"bank_size": 2.5}, "bank_size must be an integer"),
+    ({"bank_size": "2"}, "bank_size must be an integer"),
+    ({"bank_size": True}, "bank_size must be an integer"),
+    ({"n_bins": 1.5}, "n_bins must be an integer"),
+    ({"knot_step_fraction": "0.5"}, "knot_step_fraction must be a finite number"),
+    # An infinite step times a zero action is NaN: the env used to fail mid-episode.
+    ({"action_mode": "control_points", "max_offset_step_m": float("inf")},
+     "max_offset_step_m must be a finite number"),
+    ({"max_offset_m": float("inf")}, "max_offset_m must be a finite number"),
+    ({"max_offset_step_m": 1e300}, "max_offset_step_m must be a finite number"),
+])
+def test_numeric_kwargs_are_checked_by_name(kwargs, needle) -> None:
+    with pytest.raises(ValueError, match=re.escape(needle)):
+        UavSplineEnv(**kwargs)
+
+
+def test_place_env_alpha_is_bounded_and_integral_floats_are_taken() -> None:
+    for alpha in (float("nan"), "1", 0.0, 1e6):
+        with pytest.raises(ValueError, match="alpha must be a finite number"):
+            UavSplinePlaceEnv(alpha=alpha)
+    env = UavSplinePlaceEnv(bank_size=2.0, n_bins=16.0)  # as YAML's !!float gives them
+    assert env.source.n_bins == 16 and len(env.source) == 2
+
+
 def test_step_before_reset_raises() -> None:
     with pytest.raises(gym.error.ResetNeeded):
         UavSplineEnv(bank_size=1).step(np.zeros(10))
@@ -241,6 +276,18 @@ def test_nan_and_inf_actions_raise_naming_index(make_env, env_id: str) -> None:
     a[3], a[5] = 0.0, -np.inf
     with pytest.raises(ValueError, match=r"action\[5\]"):
         env.step(a)
+    for bad in (a.astype(complex), np.full(a.shape, "a")):
+        with pytest.raises(ValueError, match="action must hold real numbers"):
+            env.step(bad)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_huge_finite_actions_are_clipped_without_a_warning(make_env, env_id: str) -> None:
+    env = make_env(env_id)
+    env.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy's overflow in the finiteness test
+        env.step(np.full(env.action_space.shape, 1e308))
 
 
 @pytest.mark.parametrize("env_id", IDS)
