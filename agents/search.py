@@ -73,6 +73,7 @@ class CMAESSolver:
         import cma  # optional dependency, imported only when CMA-ES runs
 
         t0 = time.perf_counter()
+        rng = seeded_rng(seed)  # checked first: the seed must be one even where unused
         x0 = problem.chord_knots()
         q = len(x0)
         if q == 0:  # no interior knot: nothing to search (and CMA-ES needs a dimension)
@@ -83,7 +84,7 @@ class CMAESSolver:
         spacing = local_spacing(x0)
         stds = spacing / spacing.mean()
         # cma seeds numpy's global generator; 0 would mean "from the clock".
-        cma_seed = int(seeded_rng(seed).integers(1, 2**31 - 1))
+        cma_seed = int(rng.integers(1, 2**31 - 1))
         es = cma.CMAEvolutionStrategy(
             x0, self.sigma0 / (q + 1),
             {"popsize": self.popsize, "seed": cma_seed, "CMA_stds": stds, "verbose": -9,

@@ -428,7 +428,8 @@ def run(args: argparse.Namespace) -> int:
     logger.info("compare: %d runs, %d already done, %d to do", len(tasks),
                 len(tasks) - len(pending), len(pending))
     failures = _run_tasks(pending, rows, csv_path, int(args.workers), len(tasks))
-    write_rows(csv_path, rows.values())  # also without new rows: drops damaged lines read
+    # Also without new rows: a damaged line read is dropped from the file.
+    write_rows(csv_path, rows.values(), if_changed=True)
 
     wanted = {task_key(t) for t in tasks}
     selected = [r for k, r in rows.items() if k in wanted]

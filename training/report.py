@@ -13,6 +13,7 @@ import io
 import logging
 import math
 import os
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +37,9 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
+
+#: The characters ``errors="surrogateescape"`` reads undecodable bytes as.
+_UNDECODED = re.compile("[\udc80-\udcff]")
 
 _METRICS = (
     "length_m",
@@ -116,9 +120,9 @@ def read_rows(path: str | os.PathLike) -> dict[tuple[str, str, int], dict[str, o
     rows: dict[tuple[str, str, int], dict[str, object]] = {}
     if not path.is_file():
         return rows
-    # An undecodable byte becomes U+FFFD: its row is dropped below, not kept under a name
-    # no run has.
-    with open(path, newline="", encoding="utf-8", errors="replace") as fh:
+    # An undecodable byte becomes a lone surrogate (U+DC80-U+DCFF, which no valid UTF-8
+    # gives): its row is dropped below, not kept under a name no run has.
+    with open(path, newline="", encoding="utf-8", errors="surrogateescape") as fh:
         reader = csv.DictReader(fh)
         while True:
             try:
@@ -133,7 +137,7 @@ def read_rows(path: str | os.PathLike) -> dict[tuple[str, str, int], dict[str, o
                 row = {name: _parse(name, raw[name]) for name in COLUMNS}
             except (KeyError, TypeError, ValueError):
                 continue
-            if any("\ufffd" in str(row[name]) for name in ("scenario", "method")):
+            if any(_UNDECODED.search(str(row[name])) for name in ("scenario", "method")):
                 continue
             rows[row_key(row)] = row
     return rows
@@ -151,14 +155,24 @@ def write_rows(
     path: str | os.PathLike,
     rows: Iterable[Mapping[str, object]],
     columns: Sequence[str] = COLUMNS,
+    *,
+    if_changed: bool = False,
 ) -> None:
-    """Write rows as CSV atomically (:func:`uav_spline_env.io.write_text_atomic`)."""
+    """Write rows as CSV atomically (:func:`uav_spline_env.io.write_text_atomic`); with
+    ``if_changed``, only when the file does not already hold exactly that text."""
     buffer = io.StringIO()
     writer = csv.writer(buffer)
     writer.writerow(columns)
     for row in rows:
         writer.writerow([_cell(row[name]) for name in columns])
-    write_text_atomic(path, buffer.getvalue())
+    text = buffer.getvalue()
+    if if_changed:
+        try:
+            if Path(path).read_bytes() == text.encode():
+                return
+        except OSError:
+            pass
+    write_text_atomic(path, text)
 
 
 @dataclass(frozen=True)

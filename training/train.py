@@ -328,11 +328,20 @@ def _check_values(algo_cls, hp: dict[str, Any], where: str) -> dict[str, Any]:
                 raise InputError(f"{where}.{key}: expected true or false, got {value!r}")
             continue
         if isinstance(default, Integral):
-            if not (number and math.isfinite(value) and float(value).is_integer()):
+            whole = number and (isinstance(value, Integral) or (
+                math.isfinite(value) and float(value).is_integer()))
+            if not whole:
                 raise InputError(f"{where}.{key}: expected an integer, got {value!r}")
             hp[key] = value = int(value)
+            if abs(value) >= 2**63:  # numpy and torch take sizes as 64-bit integers
+                raise InputError(f"{where}.{key}: must be below 2**63 in size, got an integer "
+                                 f"of {len(str(abs(value)))} digits")
         elif isinstance(default, Real) or key == "ent_coef":
-            if not (number and (math.isfinite(value) or key == "max_grad_norm")):
+            try:  # a huge int overflows a float
+                finite = number and (math.isfinite(value) or key == "max_grad_norm")
+            except OverflowError:
+                finite = False
+            if not finite:
                 raise InputError(f"{where}.{key}: expected a number, got {value!r}")
         else:
             continue
@@ -340,7 +349,10 @@ def _check_values(algo_cls, hp: dict[str, Any], where: str) -> dict[str, Any]:
         if not low <= value <= high:
             bound = f">= {low:g}" + (f" and <= {high:g}" if high < math.inf else "")
             raise InputError(f"{where}.{key}: must be {bound}, got {value!r}")
-    arch = hp.get("policy_kwargs", {}).get("net_arch")
+    kwargs = hp.get("policy_kwargs")
+    arch = kwargs.get("net_arch") if isinstance(kwargs, dict) else None
+    if isinstance(arch, list) and len(arch) == 1 and isinstance(arch[0], dict):
+        arch = arch[0]  # SB3's older [dict(pi=..., vf=...)], still taken (with a warning)
     layers = list(arch.values()) if isinstance(arch, dict) else [arch]
     for sizes in layers if arch is not None else ():
         if not (isinstance(sizes, list | tuple) and all(

@@ -31,7 +31,7 @@ def check_integer(name: str, value: object, low: int, high: int) -> int:
     """
     ok = isinstance(value, Integral) and not isinstance(value, bool)
     if not ok and isinstance(value, Real) and not isinstance(value, bool):
-        ok = math.isfinite(value) and float(value).is_integer()
+        ok = math.isfinite(value) and float(value).is_integer()  # a non-int Real: a float
     if not ok or not low <= int(value) <= high:
         raise ValueError(f"{name} must be an integer in {low}..{high}, got {value!r}")
     return int(value)
@@ -41,7 +41,10 @@ def check_number(name: str, value: object, low: float, high: float = math.inf, *
                  low_open: bool = True) -> float:
     """``value`` as a finite float above ``low`` (or equal, without ``low_open``) and at most
     ``high``, else ``ValueError`` naming ``name``."""
-    ok = isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
+    try:  # a huge int overflows a float: not finite either
+        ok = isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
+    except OverflowError:
+        ok = False
     if not ok or not (low < value if low_open else low <= value) or value > high:
         lower = f"{'>' if low_open else '>='} {low:g}"
         bound = lower if high == math.inf else f"{lower} and <= {high:g}"

@@ -69,3 +69,13 @@ def test_a_seeded_solver_refuses_a_seed_that_is_no_seed(problem, method):
     for seed in (None, -1, True, 1.5):
         with pytest.raises(ValueError, match="seed: must be an integer >= 0"):
             solver.solve(problem, seed=seed)
+
+
+def test_cmaes_checks_the_seed_also_without_interior_knots():
+    pytest.importorskip("cma")
+    from uav_spline_env.config import SplineConfig
+
+    problem = Problem.from_scenario(wall_gap(), spline=SplineConfig(n_control=4))
+    assert problem.n_interior == 0  # nothing to search: the solver returns the chord fit
+    with pytest.raises(ValueError, match="seed: must be an integer >= 0"):
+        make_solver("cmaes").solve(problem, seed=None)

@@ -92,6 +92,27 @@ def test_reading_skips_damaged_rows_and_a_missing_file(tmp_path):
     assert read_rows(path) == {}
 
 
+def test_only_undecodable_names_cost_their_rows(tmp_path):
+    path = tmp_path / "results.csv"
+    # A name may hold U+FFFD itself; only bytes that are no UTF-8 mark a damaged row.
+    write_rows(path, [_row(scenario="gap \ufffd one"), _row(scenario="bad", seed=1)])
+    path.write_bytes(path.read_bytes().replace(b"bad", b"b\xffd"))
+    assert list(read_rows(path)) == [("gap \ufffd one", "chord", 0)]
+
+
+def test_rows_are_rewritten_only_when_they_changed(tmp_path):
+    path = tmp_path / "results.csv"
+    write_rows(path, [_row()])
+    path.chmod(0o444)
+    before = path.stat()
+    write_rows(path, [_row()], if_changed=True)  # the same text: the file is left alone
+    after = path.stat()
+    assert (after.st_mtime_ns, after.st_mode, after.st_ino) == (
+        before.st_mtime_ns, before.st_mode, before.st_ino)
+    write_rows(path, [_row(seed=1)], if_changed=True)
+    assert list(read_rows(path)) == [("s", "chord", 1)]
+
+
 def test_a_later_row_with_the_same_key_wins(tmp_path):
     write_rows(tmp_path / "r.csv", [_row(cost_total=5.0), _row(cost_total=2.0)])
     (row,) = read_rows(tmp_path / "r.csv").values()

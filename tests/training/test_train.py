@@ -343,11 +343,15 @@ def test_value_checks_take_what_sb3_and_rl_zoo3_take():
     ppo = _check_values(PPO, {"max_grad_norm": float("inf"), "target_kl": None, "gamma": 1.0,
                               "policy_kwargs": {"net_arch": {"pi": [64], "vf": [64, 64]}}}, "x")
     assert ppo["max_grad_norm"] == float("inf")
+    # SB3's older net_arch, [dict(pi=..., vf=...)], which it still takes (with a warning).
+    _check_values(PPO, {"policy_kwargs": {"net_arch": [{"pi": [64], "vf": [64]}]}}, "x")
     for hp, message in [({"buffer_size": 2.5}, "x.buffer_size: expected an integer"),
                         ({"gamma": 1.5}, "x.gamma: must be >= 0 and <= 1"),
                         ({"ent_coef": "auto"}, "x.ent_coef: expected a number"),
                         ({"policy_kwargs": {"net_arch": [64, 0]}}, "net_arch must list layer"),
-                        ({"policy_kwargs": {"net_arch": {"pi": [-1]}}}, "net_arch must list")]:
+                        ({"policy_kwargs": {"net_arch": {"pi": [-1]}}}, "net_arch must list"),
+                        ({"n_steps": 10**400}, "x.n_steps: must be below 2**63"),
+                        ({"vf_coef": 10**400}, "x.vf_coef: expected a number")]:
         with pytest.raises(InputError, match=re.escape(message)):
             _check_values(SAC if "buffer_size" in hp else PPO, hp, "x")
 

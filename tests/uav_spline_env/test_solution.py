@@ -73,6 +73,10 @@ def test_a_damaged_file_is_refused_naming_it_and_the_field(solution, tmp_path, e
     path.write_text("{trunc")
     with pytest.raises(SolutionError, match="cannot read"):
         read_solution(path)
+
+
+def test_a_file_that_is_no_object_is_refused(tmp_path):
+    path = tmp_path / "sol.json"
     path.write_text("[1]")
     with pytest.raises(SolutionError, match="top level: must be a JSON object"):
         read_solution(path)

@@ -170,16 +170,10 @@ def check_action(action: Any, shape: tuple[int, ...], name: str = "action") -> n
         if a.shape != (1, *shape):
             raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
         a = a[0]
-    # A finite sum means every entry is finite (the cheap test); otherwise look closer, since
-    # huge finite entries can also overflow the sum.
-    with np.errstate(over="ignore"):  # huge finite entries: their sum may overflow
-        total = a.sum()
-    if not math.isfinite(total):
-        bad = np.flatnonzero(~np.isfinite(a.ravel()))
-        if len(bad):
-            at = np.unravel_index(int(bad[0]), shape)
-            where = "".join(f"[{int(i)}]" for i in at)
-            raise ValueError(f"{name}{where} is {a[at]!r}: actions must be finite")
+    if not np.isfinite(a).all():
+        at = np.unravel_index(int(np.flatnonzero(~np.isfinite(a.ravel()))[0]), shape)
+        where = "".join(f"[{int(i)}]" for i in at)
+        raise ValueError(f"{name}{where} is {a[at]!r}: actions must be finite")
     out = np.maximum(a, -1.0)  # a copy: the caller's array is left alone
     return np.minimum(out, 1.0, out=out)
 
@@ -517,8 +511,8 @@ class UavSplineEnv(SplineEnvBase):
         self._moves_knots = action_mode in ("knots", "both")
         self._moves_points = action_mode in ("control_points", "both")
         q, B = self.n_interior, self.n_bins
-        n_off = 3 * (n_control - 2) if self._moves_points else 0
-        n_act = (q if self._moves_knots else 0) + (3 * (n_control - 2) if self._moves_points else 0)
+        n_off = 3 * (self.n_control - 2) if self._moves_points else 0
+        n_act = (q if self._moves_knots else 0) + n_off
         self.action_space = spaces.Box(-1.0, 1.0, (n_act,), dtype=np.float32)
         sizes = {
             "knots": q,
@@ -535,7 +529,7 @@ class UavSplineEnv(SplineEnvBase):
         self._knots: np.ndarray | None = None
         self._full: np.ndarray | None = None
         self._points: np.ndarray | None = None
-        self._offsets = np.zeros((n_control - 2, 3))
+        self._offsets = np.zeros((self.n_control - 2, 3))
         self._t = 0
         self._last_j = 0.0
         self._last_c = 0.0

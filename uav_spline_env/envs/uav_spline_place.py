@@ -93,7 +93,7 @@ def knots_from_action(
     """
     base = _base_knots(problem, alpha, base_knots)
     q = problem.n_interior
-    a = np.asarray(action, dtype=np.float64)
+    a = np.asarray(action)  # check_action refuses complex and text values by name
     if a.shape[-1:] != (q + 1,) or a.ndim > 2:
         raise ValueError(f"action must have shape ({q + 1},) or (P, {q + 1}), got {a.shape}")
     a = check_action(a, a.shape)

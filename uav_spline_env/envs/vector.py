@@ -23,12 +23,13 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from uav_spline_env.bspline import Spline
-from uav_spline_env.config import CostConfig
+from uav_spline_env.config import CostConfig, check_integer
 from uav_spline_env.cost import TERMS
 from uav_spline_env.envs.scenario_source import N_BINS, PreparedScenario, ScenarioLike
 from uav_spline_env.envs.uav_spline import (
     DEFAULT_HORIZON,
     INFO_METRICS,
+    MAX_HORIZON,
     UavSplineEnv,
     check_action,
     render_frame,
@@ -37,6 +38,9 @@ from uav_spline_env.envs.uav_spline import (
 
 if TYPE_CHECKING:
     from stable_baselines3.common.vec_env import VecEnv
+
+#: Most envs in one vector (each holds its episode's state).
+MAX_ENVS = 100_000
 
 __all__ = ["UavSplineVectorEnv", "to_sb3"]
 
@@ -101,8 +105,10 @@ class UavSplineVectorEnv(VectorEnv):
         max_episode_steps: int | None = None,
         info_metrics: str = "never",
     ) -> None:
-        if int(num_envs) < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs!r}")
+        num_envs = check_integer("num_envs", num_envs, 1, MAX_ENVS)
+        if max_episode_steps is not None:
+            max_episode_steps = check_integer("max_episode_steps", max_episode_steps, 1,
+                                              MAX_HORIZON)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if info_metrics not in INFO_METRICS:
@@ -120,18 +126,16 @@ class UavSplineVectorEnv(VectorEnv):
             knot_step_fraction=knot_step_fraction,
             max_offset_step_m=max_offset_step_m,
             max_offset_m=max_offset_m,
-            horizon=int(next((h for h in (horizon, max_episode_steps) if h is not None),
-                             DEFAULT_HORIZON)),
+            horizon=next((h for h in (horizon, max_episode_steps) if h is not None),
+                         DEFAULT_HORIZON),
             info_metrics="never",
         )
         tp = self.template
-        self.num_envs = N = int(num_envs)
+        self.num_envs = N = num_envs
         self.render_mode = render_mode
         self.info_metrics = info_metrics
         self.horizon = tp.horizon
-        if max_episode_steps is not None and int(max_episode_steps) < 1:
-            raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps!r}")
-        limit = self.horizon if max_episode_steps is None else int(max_episode_steps)
+        limit = self.horizon if max_episode_steps is None else max_episode_steps
         self.max_episode_steps = min(self.horizon, limit)
         self.single_observation_space = tp.observation_space
         self.single_action_space = tp.action_space

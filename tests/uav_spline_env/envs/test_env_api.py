@@ -254,8 +254,24 @@ def test_place_env_alpha_is_bounded_and_integral_floats_are_taken() -> None:
     for alpha in (float("nan"), "1", 0.0, 1e6):
         with pytest.raises(ValueError, match="alpha must be a finite number"):
             UavSplinePlaceEnv(alpha=alpha)
+    for alpha in (10**400, float("inf")):  # a huge int overflowed math.isfinite
+        with pytest.raises(ValueError, match="alpha must be a finite number"):
+            UavSplinePlaceEnv(alpha=alpha)
     env = UavSplinePlaceEnv(bank_size=2.0, n_bins=16.0)  # as YAML's !!float gives them
     assert env.source.n_bins == 16 and len(env.source) == 2
+    env = UavSplineEnv(bank_size=2, n_control=14.0, action_mode="both", horizon=3.0)
+    assert env.action_space.shape == (10 + 36,) and env.horizon == 3
+
+
+def test_vector_env_counts_are_checked_by_name() -> None:
+    from uav_spline_env.envs.vector import UavSplineVectorEnv
+
+    for kwargs, needle in [({"num_envs": 2.5}, "num_envs must be an integer"),
+                           ({"num_envs": 2, "horizon": 2.7}, "horizon must be an integer"),
+                           ({"num_envs": 2, "max_episode_steps": 1.9},
+                            "max_episode_steps must be an integer")]:
+        with pytest.raises(ValueError, match=needle):  # each was truncated
+            UavSplineVectorEnv(bank_size=2, **kwargs)
 
 
 def test_step_before_reset_raises() -> None:

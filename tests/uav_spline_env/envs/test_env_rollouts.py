@@ -189,6 +189,13 @@ def test_knots_from_action_always_valid(problem, a, alpha) -> None:
     assert np.isfinite(c).all()
 
 
+def test_knots_from_action_refuses_values_that_are_no_real_numbers(problem) -> None:
+    a = np.zeros(problem.n_interior + 1)
+    for bad in (a + 1j, a.astype(str)):  # a complex part was dropped with a warning only
+        with pytest.raises(ValueError, match="action must hold real numbers"):
+            knots_from_action(problem, bad)
+
+
 def test_knots_from_action_zero_and_batch(problem) -> None:
     chord = problem.chord_knots()
     np.testing.assert_array_equal(knots_from_action(problem, np.zeros(11)), chord)
