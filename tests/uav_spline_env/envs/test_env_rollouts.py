@@ -27,8 +27,10 @@ _SETTINGS = settings(
     derandomize=True,
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
-#: Wide floats, clipped by the env; extremes included.
-_ELEMENTS = st.one_of(st.floats(-3.0, 3.0, width=32), st.sampled_from([-1.0, 1.0, 0.0, 1e30]))
+#: Wide floats, clipped by the env; extremes included (as float32 values: newer hypothesis
+#: refuses elements a float32 array cannot hold exactly).
+_ELEMENTS = st.one_of(st.floats(-3.0, 3.0, width=32),
+                      st.sampled_from([-1.0, 1.0, 0.0, float(np.float32(1e30))]))
 
 
 def _check_step(env, obs, reward, info) -> None:
