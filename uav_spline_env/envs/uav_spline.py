@@ -559,6 +559,9 @@ class UavSplineEnv(SplineEnvBase):
         e = self.entry
         if e is None:
             raise ResetNeeded("call reset() before step()")
+        if self._t >= self.horizon:  # as UavSplinePlace-v0 after its one step
+            raise ResetNeeded(f"the episode ended at its horizon ({self.horizon} steps); "
+                              "call reset()")
         a = check_action(action, self._act_shape)
         p = e.problem
         self._knots, self._full, self._points = self.apply_action(

@@ -274,6 +274,19 @@ def test_vector_env_counts_are_checked_by_name() -> None:
             UavSplineVectorEnv(bank_size=2, **kwargs)
 
 
+def test_step_after_the_episode_ended_raises() -> None:
+    for env in (UavSplineEnv(bank_size=1, horizon=2), UavSplinePlaceEnv(bank_size=1)):
+        env.reset(seed=0)
+        done = False
+        while not done:
+            *_, terminated, truncated, _ = env.step(np.zeros(env.action_space.shape))
+            done = terminated or truncated
+        with pytest.raises(gym.error.ResetNeeded):
+            env.step(np.zeros(env.action_space.shape))
+        env.reset(seed=1)
+        env.step(np.zeros(env.action_space.shape))  # a new episode steps again
+
+
 def test_step_before_reset_raises() -> None:
     with pytest.raises(gym.error.ResetNeeded):
         UavSplineEnv(bank_size=1).step(np.zeros(10))
