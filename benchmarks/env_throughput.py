@@ -209,8 +209,10 @@ def main() -> None:
     one.reset(seed=0)
     visited = []
     for a in acts[:200]:
-        one.step(a)
+        *_, truncated, _ = one.step(a)
         visited.append(one.current_spline())
+        if truncated:  # the horizon: a step past it is refused
+            one.reset()
     interior = [s.interior_knots.copy() for s in visited]
 
     def per_call(fn) -> float:

@@ -143,7 +143,7 @@ def read_rows(path: str | os.PathLike) -> dict[tuple[str, str, int], dict[str, o
     return rows
 
 
-def _cell(value: object) -> str:
+def _csv_cell(value: object) -> str:
     if isinstance(value, bool | np.bool_):
         return "True" if value else "False"
     if isinstance(value, float | np.floating):
@@ -164,7 +164,7 @@ def write_rows(
     writer = csv.writer(buffer)
     writer.writerow(columns)
     for row in rows:
-        writer.writerow([_cell(row[name]) for name in columns])
+        writer.writerow([_csv_cell(row[name]) for name in columns])
     text = buffer.getvalue()
     if if_changed:
         try:
@@ -239,14 +239,14 @@ def _fmt(mean: float, half: float, decimals: int) -> str:
     return f"{mean:.{decimals}f} ± {half:.{decimals}f}"
 
 
-def _cell(value: object) -> str:
+def _md_cell(value: object) -> str:
     # A scenario name may hold '|' or a line break, which would end the cell or the row.
     return " ".join(str(value).replace("|", "\\|").split())
 
 
 def _table(header: Sequence[str], body: Sequence[Sequence[str]]) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(_cell(c) for c in r) + " |" for r in body]
+    lines += ["| " + " | ".join(_md_cell(c) for c in r) + " |" for r in body]
     return lines
 
 

@@ -66,6 +66,8 @@ _RANGES = {
     "gae_lambda": (0.0, 1.0),
     "tau": (0.0, 1.0),
     "n_epochs": (1, math.inf),
+    "n_steps": (1, math.inf),
+    "batch_size": (1, math.inf),
     "ent_coef": (0.0, math.inf),
     "vf_coef": (0.0, math.inf),
     "max_grad_norm": (0.0, math.inf),

@@ -249,6 +249,10 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
     name = data.get("name", Path(source).stem)
     if not isinstance(name, str) or not name.strip():
         raise chk.error("name", f"must be a non-empty string, got {_show(name)}")
+    try:  # JSON's \udc80 escapes give lone surrogates, which no output file can hold
+        name.encode("utf-8")
+    except UnicodeEncodeError:
+        raise chk.error("name", f"must be valid Unicode text, got {name!r}") from None
     if "description" in data and not isinstance(data["description"], str):
         raise chk.error("description", f"must be a string, got {_show(data['description'])}")
 
@@ -468,22 +472,26 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    # At most 200 bytes of the name: the 18 added must not take a legal name past NAME_MAX.
+    stem = os.fsencode(path.name)[:200].decode(errors="ignore")
     tmp: Path | None = None
     try:
-        while True:
+        for _ in range(100):
             # The name before the file: a Ctrl-C that lands just after the file is created
             # (inside ``tempfile.mkstemp`` it left it behind) still finds it to remove.
-            tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
+            tmp = path.parent / f".{stem}.{secrets.token_hex(6)}.tmp"
             try:
                 fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
                 break
             except FileExistsError:  # another writer's (48 random bits): draw again
-                continue
+                tmp = None
+        else:
+            raise FileExistsError(f"{path}: no free temporary name beside it")
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())
+            os.fchmod(fh.fileno(), 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         if tmp is not None:

@@ -113,6 +113,14 @@ def test_rows_are_rewritten_only_when_they_changed(tmp_path):
     assert list(read_rows(path)) == [("s", "chord", 1)]
 
 
+def test_names_with_csv_and_markdown_specials_round_trip_exactly(tmp_path):
+    # The markdown table's cell escaping once reached the CSV too: every run added a row.
+    names = ["wall | gap  two", "line1\nline2", " pad ", "tab\tx", 'quo"te, comma', "\U0001F681"]
+    rows = [_row(scenario=n, seed=i) for i, n in enumerate(names)]
+    write_rows(tmp_path / "r.csv", rows)
+    assert [k[0] for k in read_rows(tmp_path / "r.csv")] == names
+
+
 def test_a_later_row_with_the_same_key_wins(tmp_path):
     write_rows(tmp_path / "r.csv", [_row(cost_total=5.0), _row(cost_total=2.0)])
     (row,) = read_rows(tmp_path / "r.csv").values()

@@ -351,6 +351,8 @@ def test_value_checks_take_what_sb3_and_rl_zoo3_take():
                         ({"policy_kwargs": {"net_arch": [64, 0]}}, "net_arch must list layer"),
                         ({"policy_kwargs": {"net_arch": {"pi": [-1]}}}, "net_arch must list"),
                         ({"n_steps": 10**400}, "x.n_steps: must be below 2**63"),
+                        ({"n_steps": 0}, "x.n_steps: must be >= 1"),
+                        ({"batch_size": -1, "buffer_size": 10}, "x.batch_size: must be >= 1"),
                         ({"vf_coef": 10**400}, "x.vf_coef: expected a number")]:
         with pytest.raises(InputError, match=re.escape(message)):
             _check_values(SAC if "buffer_size" in hp else PPO, hp, "x")

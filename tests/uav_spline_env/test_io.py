@@ -18,6 +18,7 @@ from uav_spline_env.io import (
     save_scenario,
     scenario_from_dict,
     scenario_to_dict,
+    write_text_atomic,
 )
 from uav_spline_env.scenarios import suite
 from uav_spline_env.world import Box, Cylinder, Scenario
@@ -170,6 +171,19 @@ def test_a_file_that_is_no_regular_file_is_refused_without_blocking(tmp_path: Pa
     threading.Thread(target=writer, daemon=True).start()
     with pytest.raises(ScenarioError, match="f.json: file: cannot read .not a regular file"):
         load_scenario(fifo)
+
+
+def test_a_name_of_lone_surrogates_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "x.json"
+    path.write_text(json.dumps(VALID).replace('"name": "t"', '"name": "x\\udc80y"'))
+    with pytest.raises(ScenarioError, match="x.json: name: must be valid Unicode text"):
+        load_scenario(path)
+
+
+def test_atomic_writes_take_a_name_up_to_the_file_system_limit(tmp_path: Path) -> None:
+    target = tmp_path / ("n" * 250 + ".json")  # 255 bytes: the temporary name is cut short
+    write_text_atomic(target, "{}")
+    assert target.read_text() == "{}" and [p.name for p in tmp_path.iterdir()] == [target.name]
 
 
 def test_source_names_dict_errors() -> None:

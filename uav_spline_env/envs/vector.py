@@ -13,6 +13,7 @@ returned observation is the new episode's, the old one is in ``info["final_obs"]
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -29,7 +30,6 @@ from uav_spline_env.envs.scenario_source import N_BINS, PreparedScenario, Scenar
 from uav_spline_env.envs.uav_spline import (
     DEFAULT_HORIZON,
     INFO_METRICS,
-    MAX_HORIZON,
     UavSplineEnv,
     check_action,
     render_frame,
@@ -107,8 +107,9 @@ class UavSplineVectorEnv(VectorEnv):
     ) -> None:
         num_envs = check_integer("num_envs", num_envs, 1, MAX_ENVS)
         if max_episode_steps is not None:
+            # Unbounded above, as TimeLimit's: only the horizon caps an episode.
             max_episode_steps = check_integer("max_episode_steps", max_episode_steps, 1,
-                                              MAX_HORIZON)
+                                              sys.maxsize)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if info_metrics not in INFO_METRICS:
