@@ -83,6 +83,7 @@ __all__ = [
     "greedy_solver",
     "load_policy",
     "numpy_actor",
+    "read_run_config",
 ]
 
 #: The policies shipped with the project: knot placement, and closed-loop knot refinement.
@@ -253,6 +254,23 @@ def _normalises_observations(normalize: Any) -> bool:
     return bool(normalize.get("norm_obs", True)) if isinstance(normalize, dict) else bool(normalize)
 
 
+def read_run_config(path: Path) -> dict[str, Any]:
+    """A training run's ``config.json`` (written by ``uav-spline train``) as a dict.
+
+    Raises
+    ------
+    SolverUnavailable
+        When it is unreadable or not a JSON object (the message names the file).
+    """
+    try:
+        cfg = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as exc:
+        raise SolverUnavailable(f"{path}: cannot read the run's configuration ({exc})") from None
+    if not isinstance(cfg, dict):
+        raise SolverUnavailable(f"{path}: expected a JSON object (the run's configuration)")
+    return cfg
+
+
 def load_policy(model_dir: str | Path | None = None) -> KnotPolicy:
     """Load a policy folder written by ``uav-spline train`` (cached per resolved path).
 
@@ -295,12 +313,7 @@ def _load_policy(path: Path) -> KnotPolicy:
         raise SolverUnavailable(
             f"{cfg_path}: missing (uav-spline train writes it: the policy's env and settings)"
         )
-    try:
-        cfg = json.loads(cfg_path.read_text())
-    except (OSError, ValueError) as exc:
-        raise SolverUnavailable(f"{cfg_path}: cannot read ({exc})") from None
-    if not isinstance(cfg, dict):
-        raise SolverUnavailable(f"{cfg_path}: expected a JSON object (the run's configuration)")
+    cfg = read_run_config(cfg_path)
     algo = str(cfg.get("algo", "ppo"))
     algo_cls = {"ppo": PPO, "sac": SAC}.get(algo)
     if algo_cls is None:

@@ -335,19 +335,6 @@ def _figures(
 ) -> None:
     """The figures of the runs reused (``finished``) or run now (a failed run's file is left
     out)."""
-    with warnings.catch_warnings():
-        # A name in a script the font lacks (emoji, CJK) is drawn as boxes; a warning per
-        # character and figure would bury the results on the console.
-        warnings.filterwarnings("ignore", message="Glyph .* missing from", category=UserWarning)
-        _draw_figures(out, problems, tasks, finished)
-
-
-def _draw_figures(
-    out: Path,
-    problems: dict[str, Problem],
-    tasks: list[Task],
-    finished: dict[tuple[str, str, int], Solution],
-) -> None:
     from training.figures import convergence_figure, curvature_figure, paths_figure
 
     fig_dir = out / "figures"
@@ -436,7 +423,12 @@ def run(args: argparse.Namespace) -> int:
     text = format_markdown(selected, methods, [s.name for s in scenarios], seeds)
     write_text_atomic(out / "results.md", text)
     if not args.no_figures:
-        _figures(out, problems, tasks, finished)
+        with warnings.catch_warnings():
+            # A name in a script the font lacks (emoji, CJK) is drawn as boxes; a warning per
+            # character and figure would bury the results on the console.
+            warnings.filterwarnings("ignore", message="Glyph .* missing from",
+                                    category=UserWarning)
+            _figures(out, problems, tasks, finished)
     print(text, end="")
     print(f"\nwrote {csv_path}, {out / 'results.md'} and {len(tasks) - len(failures)} solution "
           f"files ({len(tasks) - len(pending)} reused) under {out}")

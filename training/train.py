@@ -238,17 +238,17 @@ def _recorded(out: Path) -> dict[str, Any] | None:
     InputError
         When it is there but unreadable or not an object.
     """
+    from agents.learned import read_run_config
+    from agents.registry import SolverUnavailable
+
     path = out / "config.json"
     if not path.exists():
         return None
     try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
+        return read_run_config(path)
+    except SolverUnavailable as exc:
         # Resuming without it would skip the checks that the run is the one asked for.
-        raise InputError(f"{path}: cannot read the run's configuration ({exc})") from None
-    if not isinstance(data, dict):
-        raise InputError(f"{path}: expected a JSON object (the run's configuration)")
-    return data
+        raise InputError(str(exc)) from None
 
 
 def load_hyperparams(algo: str, env_id: str, path: Path | None = None) -> dict[str, Any]:
@@ -472,13 +472,12 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         raw, hp = _resumed_hyperparams(out, before, hp_path, cfg.env_id)
         hp_file = str(recorded.get("hyperparams_file", hp_file))
         hp_path = out / "config.json"
+        where = f"{hp_path}: hyperparams"  # what the messages call the entry
     else:
         raw = _read_entry(hp_path, cfg.env_id)
-        hp = parse_hyperparams(raw, f"{hp_path}: {cfg.env_id}")
+        where = f"{hp_path}: {cfg.env_id}"
+        hp = parse_hyperparams(raw, where)
     _check_constructor_keys(algo_cls, hp, hp_path)
-    # What the messages call the entry: the file's env id, or a resumed run's record.
-    where = f"{hp_path}: hyperparams" if hp_path == out / "config.json" else (
-        f"{hp_path}: {cfg.env_id}")
     hp = _check_values(algo_cls, hp, where)
     split = _training_split(hp, hp_path)
     _check_env_kwargs(cfg.env_id, hp, split, where)
