@@ -30,6 +30,7 @@ from scipy.interpolate import BSpline
 from training.cli import main as cli
 from training.compare import solution_file
 from uav_spline_env.io import load_scenario, save_scenario
+from uav_spline_env.metrics import TOLERANCE_M
 from uav_spline_env.solution import read_solution
 from uav_spline_env.world import Box, Cylinder, Scenario
 
@@ -171,7 +172,7 @@ def check(scenario: Scenario, path: Path) -> list[str]:
         problems.append(f"max curvature {m.max_curvature_per_m:.5g} vs {kappa_max:.5g}")
     if np.isfinite(clearance) and abs(m.min_clearance_m - clearance) > 0.05:
         problems.append(f"min clearance {m.min_clearance_m:.3f} vs {clearance:.3f}")
-    if m.collision_free != (clearance >= scenario.buffer):
+    if m.collision_free != (clearance >= scenario.buffer - TOLERANCE_M):
         problems.append(f"collision_free {m.collision_free} vs clearance {clearance:.3f}")
     if not (np.allclose(x[0], scenario.start) and np.allclose(x[-1], scenario.goal)):
         problems.append("does not join start to goal")

@@ -5,7 +5,8 @@ curve); max curvature (``|C' x C''| / |C'|^3`` on the samples, its highest local
 refined by a local zoom, and the tangent's turn rate where it reverses between samples;
 Menger curvature at the vertices of a polyline); straightness ratio
 ``L / |goal - start|``; min clearance (least exact signed distance to any obstacle, its lowest
-local minima refined by the same zoom); ``collision_free = min_clearance >= buffer``; and max
+local minima refined by the same zoom); ``collision_free = min_clearance >= buffer`` (to within
+:data:`TOLERANCE_M` of round-off); and max
 speed / acceleration when the curve is flown with ``t = u T``, ``T = L / v_cruise``.
 """
 
@@ -20,7 +21,12 @@ from uav_spline_env.config import UavLimits
 from uav_spline_env.cost import menger_curvature
 from uav_spline_env.world import Scenario
 
-__all__ = ["METRIC_SAMPLES", "Metrics", "compute_metrics", "curvature"]
+__all__ = ["METRIC_SAMPLES", "TOLERANCE_M", "Metrics", "compute_metrics", "curvature"]
+
+#: Round-off allowance of the safety tests, m: a curve that meets the buffer (or an airspace
+#: wall) to within a nanometre touches it, as a start placed exactly on the buffer does; the
+#: curve's evaluation there is off by ~1e-14 m either way.
+TOLERANCE_M = 1e-9
 
 #: Uniform parameter samples for the metrics (the knots are added to them); the extremes
 #: (least clearance, largest curvature) are then refined locally, so a finer grid changes
@@ -102,13 +108,13 @@ def compute_metrics(scenario: Scenario, spline: Spline, limits: UavLimits) -> Me
         max_speed = float(sp.max() / T)
         max_accel = float(np.sqrt(np.einsum("ij,ij->i", A, A).max()) / T**2)
     clearance = _min_clearance(scenario, spline, u, X, sp, chords)
-    inside = bool(scenario.bounds_distance(X).min() >= -1e-9)
+    inside = bool(scenario.bounds_distance(X).min() >= -TOLERANCE_M)
     return Metrics(
         length_m=length,
         max_curvature_per_m=max_kappa,
         straightness_ratio=length / direct if direct > 0 else float("nan"),
         min_clearance_m=clearance,
-        collision_free=bool(clearance >= scenario.buffer),
+        collision_free=bool(clearance >= scenario.buffer - TOLERANCE_M),
         max_speed_mps=max_speed,
         max_accel_mps2=max_accel,
         inside_bounds=inside,

@@ -29,7 +29,10 @@ decided before any cache is consulted. Otherwise the planner works in five steps
    (m), Euclidean heuristic (consistent, so the path is a shortest one on the grid graph), ties
    broken by smaller heuristic, then smaller flat cell index. The exact start and goal are
    linked to free cells within ``connect_radius_cells`` pitches by segments checked the same
-   way (against all obstacles).
+   way (against all obstacles). A start or goal on the buffer (or within a few centimetres
+   outside it), from which no such segment can be certified, first steps straight out from
+   its nearest obstacle to ``buffer + margin_m + edge_check_m``, along a segment that keeps the
+   buffer by convexity (:func:`_escape`).
 4. **Retry.** With no path at ``resolution_m``, the search is repeated at half the pitch, down
    to ``min_resolution_m``; then :class:`PlanningError` is raised.
 5. **Waypoints.** Intermediate collinear grid vertices are removed (direction changes are
@@ -801,15 +804,33 @@ def _check_endpoint(scenario: Scenario, label: str, point: np.ndarray) -> float:
             f"{scenario.name}: {label} {tuple(point.tolist())} lies outside the airspace bounds"
         )
     clearance = float(scenario.signed_distance(point))
-    if clearance < scenario.buffer + _EPS:
-        # A point exactly on the buffer is valid (collision-free), but no certified segment
-        # can leave it: the planner needs a little room.
+    if clearance < scenario.buffer:
         raise PlanningError(
             f"{scenario.name}: {label} {tuple(point.tolist())} has clearance {clearance:.6g} m, "
-            f"not more than the buffer ({scenario.buffer:g} m): the planner needs start and "
-            "goal strictly outside it (move it, or give the raw track as waypoints)"
+            f"less than the buffer ({scenario.buffer:g} m)"
         )
     return clearance
+
+
+def _escape(scenario: Scenario, point: np.ndarray, clearance: float,
+            target: float) -> np.ndarray | None:
+    """A point at clearance ``target`` straight out from the obstacle nearest ``point``.
+
+    For a start or goal on (or just outside) the buffer, from which no certified segment
+    reaches a free cell. The segment to it keeps ``>= clearance``: the nearest obstacle is
+    convex, so its distance grows at unit rate along its outward normal, and every other one
+    is far enough away for the 1-Lipschitz bound. ``None`` when another obstacle is as near,
+    or the point would leave the airspace.
+    """
+    step = target - clearance
+    dist = np.sort(scenario.field.distances(point))
+    if step <= 0 or (len(dist) > 1 and dist[1] < target + step):
+        return None
+    _, grad = scenario.field.signed_distance_and_gradient(point[None])
+    out = point + step * grad[0]
+    if not (abs(np.linalg.norm(grad[0]) - 1.0) < 1e-6 and scenario.bounds_distance(out) >= 0):
+        return None
+    return out
 
 
 def _n_cells(scenario: Scenario, pitch: float) -> int:
@@ -849,24 +870,41 @@ def _plan_at(
     c_start: float,
     c_goal: float,
 ) -> np.ndarray | None:
-    """One attempt at pitch ``pitch``; the unthinned vertex chain ``(m, 3)`` or ``None``."""
+    """One attempt at pitch ``pitch``: the vertices between start and goal ``(m, 3)`` (the
+    thinned grid path, with any escape points from :func:`_escape` at its ends), or ``None``."""
     threshold = scenario.buffer + config.margin_m
     min_len = config.edge_check_m
     grid = _build_grid(scenario, pitch, threshold, min_len)
     radius = config.connect_radius_cells
-    start_links = _endpoint_links(scenario, grid, start, c_start, radius, min_len)
-    goal_links = _endpoint_links(scenario, grid, goal, c_goal, radius, min_len)
-    if not start_links or not goal_links:
-        which = "start" if not start_links else "goal"
-        logger.debug("resolution %g m: %s not linked to any free cell", pitch, which)
-        return None
+    ends = []
+    for label, point, clearance in (("start", start, c_start), ("goal", goal, c_goal)):
+        links = _endpoint_links(scenario, grid, point, clearance, radius, min_len)
+        hop = None
+        if not links:
+            # On (or just outside) the buffer no certified segment may leave the point:
+            # step straight out from the obstacle first.
+            hop = _escape(scenario, point, clearance,
+                          scenario.buffer + config.margin_m + config.edge_check_m)
+            if hop is not None:
+                links = _endpoint_links(scenario, grid, hop,
+                                        float(scenario.signed_distance(hop)), radius, min_len)
+        if not links:
+            logger.debug("resolution %g m: %s not linked to any free cell", pitch, label)
+            return None
+        ends.append((hop, links))
+    (start_hop, start_links), (goal_hop, goal_links) = ends
     if not _maybe_connected(grid, start_links, goal_links):
         logger.debug("resolution %g m: start and goal in different free components", pitch)
         return None
-    path = _astar(grid, goal, start_links, goal_links)
+    path = _astar(grid, goal if goal_hop is None else goal_hop, start_links, goal_links)
     if path is None:
         return None
-    return _thin(grid, path)
+    chain = [_thin(grid, path)]
+    if start_hop is not None:
+        chain.insert(0, start_hop[None])
+    if goal_hop is not None:
+        chain.append(goal_hop[None])
+    return np.concatenate(chain, axis=0)
 
 
 #: Start, goal (m) and their clearances (m), checked by :func:`_endpoints`.

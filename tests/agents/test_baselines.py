@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from agents.registry import make_solver, registered_methods
+from uav_spline_env.metrics import TOLERANCE_M
 from uav_spline_env.problem import Problem
 from uav_spline_env.scenarios import suite
 
@@ -29,7 +30,7 @@ def test_baselines_pin_the_ends_and_report_honestly(problems, method):
             s(np.array([0.0, 1.0])), [pb.scenario.start, pb.scenario.goal], atol=1e-9
         )
         m = sol.evaluation.metrics
-        assert m.collision_free == (m.min_clearance_m >= pb.scenario.buffer)
+        assert m.collision_free == (m.min_clearance_m >= pb.scenario.buffer - TOLERANCE_M)
         assert sol.compute_time_s >= 0 and sol.method == method
         if method == "polyline":
             assert m.collision_free, pb.scenario.name

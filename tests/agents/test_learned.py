@@ -18,6 +18,7 @@ from agents.refine import RefineConfig
 from agents.registry import SolverUnavailable, make_solver
 from uav_spline_env.config import CostConfig
 from uav_spline_env.io import scenario_from_dict
+from uav_spline_env.metrics import TOLERANCE_M
 from uav_spline_env.problem import Problem
 from uav_spline_env.scenarios import bank
 
@@ -164,7 +165,7 @@ def test_learned_solutions_are_valid(test_problems, method):
                                atol=1e-9)
     assert sol.method == method and sol.compute_time_s > 0 and sol.evaluations >= 1
     m = sol.evaluation.metrics
-    assert m.collision_free == (m.min_clearance_m >= p.scenario.buffer)
+    assert m.collision_free == (m.min_clearance_m >= p.scenario.buffer - TOLERANCE_M)
     if method == "ppo+refine":
         assert m.collision_free and m.inside_bounds
         assert sol.evaluation.total <= make_solver("ppo").solve(p).evaluation.total + 1e-9

@@ -46,6 +46,23 @@ def test_smooth_writes_a_solution_that_scipy_reproduces(scenario_file, tmp_path,
     }
 
 
+def test_a_start_exactly_on_the_buffer_is_planned_and_smoothed(tmp_path, capsys):
+    # The loader takes clearance == buffer; the planner used to refuse it (exit 2), and a
+    # start a millimetre outside it ended in "no collision-free path".
+    d = {"name": "rooftop", "bounds": [[0, 2000], [0, 2000], [0, 500]],
+         "start": [500, 500, 305], "goal": [1800, 1600, 50], "buffer": 5,
+         "obstacles": [{"type": "box", "min": [400, 400, 0], "max": [600, 600, 300]},
+                       {"type": "cylinder", "center": [1200, 1100], "radius": 100,
+                        "z": [0, 450]}]}
+    path = tmp_path / "rooftop.json"
+    path.write_text(json.dumps(d))
+    out = tmp_path / "sol.json"
+    assert main(["smooth", str(path), "--method", "polyline", "--out", str(out)]) == 0
+    sol = json.loads(out.read_text())
+    assert sol["metrics"]["collision_free"]
+    assert sol["metrics"]["min_clearance_m"] == pytest.approx(5.0, abs=1e-9)
+
+
 def test_bad_box_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys):
     d = scenario_to_dict(paper_like(1))
     d["obstacles"].append({"type": "box", "min": [500, 500, 0], "max": [400, 600, 100]})

@@ -7,8 +7,13 @@ from scipy.interpolate import BSpline
 from uav_spline_env.bspline import Spline, clamp
 from uav_spline_env.config import UavLimits
 from uav_spline_env.evaluation import evaluate
-from uav_spline_env.metrics import METRIC_SAMPLES, _reversal_curvature, compute_metrics
-from uav_spline_env.world import Scenario
+from uav_spline_env.metrics import (
+    METRIC_SAMPLES,
+    TOLERANCE_M,
+    _reversal_curvature,
+    compute_metrics,
+)
+from uav_spline_env.world import Box, Scenario
 
 
 def _independent(scenario, spline, n=50_001):
@@ -36,7 +41,7 @@ def test_metrics_match_independent_recomputation(fixture, request):
         assert m.straightness_ratio == pytest.approx(sr, rel=1e-4)
         assert abs(m.min_clearance_m - d) < 0.05
         assert m.min_clearance_m <= d + 1e-9  # refined minimum is never above the sampled one
-        assert m.collision_free == (m.min_clearance_m >= pb.scenario.buffer)
+        assert m.collision_free == (m.min_clearance_m >= pb.scenario.buffer - TOLERANCE_M)
         if kappa is not None:
             assert m.max_curvature_per_m == pytest.approx(kappa, rel=0.01)
 
@@ -142,3 +147,19 @@ def test_a_curvature_spike_inside_a_very_short_knot_span_is_found():
         dense = np.max(np.linalg.norm(np.cross(V, A), axis=1) / np.linalg.norm(V, axis=1) ** 3)
         got = compute_metrics(open_air, spline, UavLimits()).max_curvature_per_m
         assert got == pytest.approx(dense, rel=1e-2), seed
+
+
+@pytest.mark.parametrize(("gap", "safe"), [(0.0, True), (-4e-14, True), (-1e-6, False)])
+def test_collision_free_at_the_buffer_allows_round_off_only(gap, safe):
+    # A curve from a start on the buffer: its evaluation there is off by ~1e-14 m either way
+    # (a start placed exactly on a box face came out 4e-14 m inside), which must not decide.
+    roof = Box(min=(400.0, 400.0, 0.0), max=(600.0, 600.0, 300.0))
+    start = np.array([500.0, 500.0, 305.0 + gap])
+    goal = np.array([1500.0, 1500.0, 450.0])
+    scenario = Scenario(name="t", bounds=((0.0, 2000.0), (0.0, 2000.0), (0.0, 500.0)),
+                        start=tuple(start), goal=tuple(goal), buffer=5.0, obstacles=(roof,))
+    c = start + np.linspace(0.0, 1.0, 6)[:, None] * (goal - start)
+    c[1] = start + (5.0, 5.0, 10.0)  # leaves the roof upwards
+    m = compute_metrics(scenario, Spline(clamp(np.linspace(0, 1, 4)[1:-1]), c, 3), UavLimits())
+    assert m.min_clearance_m == pytest.approx(5.0 + gap, abs=1e-12)
+    assert m.collision_free is safe

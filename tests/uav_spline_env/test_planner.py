@@ -232,6 +232,65 @@ def test_start_inside_buffer_raises():
         plan_path(s, NO_CACHE)
 
 
+ROOF = Box(min=(400.0, 400.0, 0.0), max=(600.0, 600.0, 300.0))
+TOWER = Cylinder(center=(1500.0, 1500.0), radius=100.0, z=(0.0, 450.0))
+
+
+@pytest.mark.parametrize(
+    ("obstacles", "kw", "first_step"),
+    [
+        # A start on a rooftop pad exactly at the buffer, and a few millimetres above it.
+        ([ROOF, TOWER], dict(start=(500.0, 500.0, 305.0)), (0.0, 0.0, 0.75)),
+        ([ROOF, TOWER], dict(start=(500.0, 500.0, 305.001)), (0.0, 0.0, 0.749)),
+        # No buffer, the start on a wall face: it touches the obstacle.
+        ([ROOF], dict(start=(400.0, 500.0, 100.0), buffer=0.0), (-0.75, 0.0, 0.0)),
+        # A goal on a tower's side at the buffer.
+        ([TOWER], dict(goal=(1395.0, 1500.0, 200.0)), None),
+    ],
+)
+def test_endpoints_on_the_buffer_step_straight_out(obstacles, kw, first_step):
+    # From such a point no segment can be certified to keep the buffer, so every grid link
+    # failed (the tie was refused, a start 1 mm outside it found "no path"); the planner
+    # now steps out along the nearest obstacle's normal, which keeps the buffer by convexity.
+    s = make(obstacles, **kw)
+    path = plan_path(s, NO_CACHE)
+    assert_valid(s, path)
+    if first_step is not None:
+        np.testing.assert_allclose(path[1] - path[0], first_step, atol=1e-9)
+    else:
+        end = path[-2] - path[-1]
+        np.testing.assert_allclose(end / np.linalg.norm(end), (-1.0, 0.0, 0.0), atol=1e-9)
+        assert s.signed_distance(path[-2]) == pytest.approx(s.buffer + 0.75)
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(min_value=0, max_value=100_000))
+def test_a_step_out_from_the_buffer_keeps_it(seed):
+    # A rooftop start at the buffer with small obstacles scattered a few metres around it:
+    # whenever the planner steps out, the step keeps the buffer and ends at the target.
+    rng = np.random.default_rng(seed)
+    start = np.array([500.0, 500.0, 305.0])
+    others = []
+    for _ in range(int(rng.integers(1, 4))):
+        c = start + rng.uniform(-8.0, 8.0, 3) + (0.0, 0.0, 1.0)
+        if rng.random() < 0.5:
+            others.append(Cylinder(center=(float(c[0]), float(c[1])),
+                                   radius=float(rng.uniform(0.1, 1.0)),
+                                   z=(float(c[2]), float(c[2] + rng.uniform(0.05, 2.0)))))
+        else:
+            h = rng.uniform(0.05, 1.0, 3)
+            others.append(Box(min=tuple(map(float, c - h)), max=tuple(map(float, c + h))))
+    s = make([ROOF, *others], start=tuple(start))
+    clearance = float(s.signed_distance(start))
+    if clearance < s.buffer:
+        return
+    out = planner._escape(s, start, clearance, s.buffer + 0.75)
+    if out is not None:
+        seg = start + np.linspace(0.0, 1.0, 2001)[:, None] * (out - start)
+        assert s.signed_distance(seg).min() >= s.buffer - 1e-9
+        assert s.signed_distance(out) >= s.buffer + 0.75 - 1e-9
+
+
 def test_goal_outside_bounds_raises():
     s = make([], goal=(2100.0, 1800.0, 200.0))
     with pytest.raises(PlanningError, match="goal .* outside"):
