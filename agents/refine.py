@@ -57,6 +57,7 @@ __all__ = [
     "RefineResult",
     "best_of",
     "better",
+    "dense_track",
     "escalate",
     "escalation",
     "planner_track",
@@ -382,14 +383,17 @@ def escalate(
 ) -> Attempt:
     """Run ``attempt`` on each :func:`escalation` level until one is safe.
 
-    With ``fallback``, when no level is safe and the problem's track is the scenario file's
-    own, the levels are tried once more from the planner's collision-free track instead
-    (:func:`planner_track`): its chord-length fit with as many control points, refined (with
-    ``fallback``) on J of the problem's own track. A track given in the file may run through
-    obstacles, where no curve that follows it is safe; a safe curve that leaves it is
-    preferred, as everywhere (:func:`better`). These levels go up to the same top count, not
-    capped by the file's waypoints (the planner's track is densified for them), and planning
-    that track counts in the solver's time: it is part of this method, not its input.
+    With ``fallback``, when no level is safe, the levels are tried again from other starts:
+    the chord-length fit, with as many control points, to the problem's own track split into
+    short pieces (:func:`dense_track`), then, when the track is the scenario file's own, to
+    the planner's collision-free track (:func:`planner_track`); each start refined (with
+    ``fallback``) on J of the problem's own track, until one is safe. The split track lets
+    the levels go past the waypoint count that caps them above, and its fit follows the
+    track's corners where one through few waypoints overshoots them. A track given in the
+    file may run through obstacles, where no curve that follows it is safe; a safe curve that
+    leaves it is preferred, as everywhere (:func:`better`). These levels go up to the same
+    top count, uncapped, and planning a track counts in the solver's time: it is part of
+    this method, not its input.
 
     Parameters
     ----------
@@ -420,20 +424,25 @@ def escalate(
         if res.safe:
             break
     assert chosen is not None
-    track = None
-    if not chosen[0].safe and fallback is not None and problem.scenario.waypoints is not None:
-        # (A planner track would only repeat the levels above.)
-        track = planner_track(problem, _top_level(problem.n_control, growth, max_growth))
-    for level in escalation(track, growth, max_growth) if track is not None else ():
-        res = refine(problem.with_n_control(level.n_control),
-                     level.spline_from_knots(level.chord_knots()), fallback)
-        evaluations += res.evaluations + 1
-        if better(res, chosen[0]):
-            chosen = (res, res.history, res.evaluations + 1)
-        if res.safe:
-            logger.info("%s on %s: safe from the planner's track with %d control points", name,
-                        problem.scenario.name, level.n_control)
+    top = _top_level(problem.n_control, growth, max_growth)
+    sources = [("its own track, split", lambda: dense_track(problem, top))]
+    if problem.scenario.waypoints is not None:
+        # (For a planned track this would repeat the line above.)
+        sources.append(("the planner's track", lambda: planner_track(problem, top)))
+    for source, make in sources if fallback is not None else ():
+        if chosen[0].safe:
             break
+        track = make()
+        for level in escalation(track, growth, max_growth) if track is not None else ():
+            res = refine(problem.with_n_control(level.n_control),
+                         level.spline_from_knots(level.chord_knots()), fallback)
+            evaluations += res.evaluations + 1
+            if better(res, chosen[0]):
+                chosen = (res, res.history, res.evaluations + 1)
+            if res.safe:
+                logger.info("%s on %s: safe from %s with %d control points", name,
+                            problem.scenario.name, source, level.n_control)
+                break
     if not chosen[0].safe:
         logger.warning("%s on %s: no safe (collision-free, in-bounds, cusp-free) curve found", name,
                        problem.scenario.name)
@@ -445,6 +454,23 @@ def _top_level(n_control: int, growth: float, max_growth: int) -> int:
     for _ in range(max_growth):
         n_control = _grown(n_control, growth)
     return n_control
+
+
+def dense_track(problem: Problem, n_control: int) -> Problem | None:
+    """The problem on its own track split into at least ``2 * n_control`` pieces, or None
+    when the track has that many already.
+
+    Escalation stops at the track's waypoint count, and a fit with about as many control
+    points as waypoints interpolates them, overshooting every corner (a maze's 90-degree
+    turns in a corridor 1 m wider than the buffer); the fit to the split track follows the
+    same polyline closely, up to ``n_control`` control points.
+    """
+    track = problem.waypoints
+    if len(track) - 1 >= 2 * n_control:
+        return None
+    length = float(np.linalg.norm(np.diff(track, axis=0), axis=1).sum())
+    track = densify(track, max(length, 1e-9) / (2 * max(n_control, 1)))
+    return Problem(problem.scenario, track, problem.spline, problem.cost_config)
 
 
 def planner_track(problem: Problem, n_control: int) -> Problem | None:

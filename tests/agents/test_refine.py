@@ -11,6 +11,7 @@ from agents.refine import (
     ESCALATION_STEPS,
     ChordRefineSolver,
     RefineConfig,
+    dense_track,
     escalate,
     escalation,
     planner_track,
@@ -187,6 +188,48 @@ def test_unsafe_levels_fall_back_on_the_planner_track():
     assert metrics.collision_free and metrics.min_clearance_m >= sc.buffer
 
 
+def _staircase_maze(steps: int = 8, cell: float = 11.0, buffer: float = 5.0) -> Scenario:
+    """A one-cell corridor turning 90 degrees at every cell, 1 m wider than twice the buffer,
+    its track through the cell centres given (the planner's grid finds no way through)."""
+    path = [c for k in range(steps) for c in ((k, k), (k + 1, k))] + [(steps, steps)]
+    free, n = set(path), steps + 1
+    walls = [Box(min=(i * cell, j * cell, 0.0), max=((i + 1) * cell, (j + 1) * cell, 80.0))
+             for i in range(n) for j in range(n) if (i, j) not in free]
+    track = tuple(((i + 0.5) * cell, (j + 0.5) * cell, 30.0) for i, j in path)
+    return Scenario("staircase", ((0.0, n * cell), (0.0, n * cell), (0.0, 60.0)), track[0],
+                    track[-1], buffer, tuple(walls), waypoints=track)
+
+
+def test_a_maze_capped_by_its_waypoints_is_made_safe_from_the_split_track():
+    # Escalation stops at the track's 17 waypoints, where the fit interpolates them and
+    # overshoots every corner; the fit to the split track follows them, with more points.
+    problem = Problem.from_scenario(_staircase_maze())
+
+    def attempt(level):
+        res = refine(level, level.spline_from_knots(level.chord_knots()), RefineConfig())
+        return res, res.history, res.evaluations
+
+    capped, _, _ = escalate(problem, attempt, ESCALATION_GROWTH, ESCALATION_STEPS, "test")
+    assert not capped.safe and capped.spline.n_control <= len(problem.waypoints)
+    res, history, _ = escalate(problem, attempt, ESCALATION_GROWTH, ESCALATION_STEPS, "test",
+                               fallback=RefineConfig())
+    assert res.safe and res.spline.n_control > len(problem.waypoints)
+    assert history[-1] == res.cost
+    metrics = evaluate(problem.with_n_control(res.spline.n_control), res.spline).metrics
+    assert metrics.collision_free and metrics.inside_bounds
+
+
+def test_dense_track_splits_the_same_polyline(problem):
+    track = dense_track(problem, 200)
+    assert track is not None and len(track.waypoints) - 1 >= 400
+    assert track.scenario == problem.scenario and track.cost_config == problem.cost_config
+    # The same polyline: every vertex kept, in order, and no length added.
+    keep = [np.flatnonzero((track.waypoints == w).all(axis=1))[0] for w in problem.waypoints]
+    assert np.all(np.diff(keep) > 0)
+    assert track.raw_length_m == pytest.approx(problem.raw_length_m, rel=1e-12)
+    assert dense_track(problem, (len(problem.waypoints) - 1) // 2) is None
+
+
 def test_planner_track_is_dense_and_clear(problem):
     track = planner_track(problem, 40)
     assert track is not None and len(track.waypoints) >= 80
@@ -195,7 +238,8 @@ def test_planner_track_is_dense_and_clear(problem):
 
 
 def test_planner_tracks_are_not_refined_twice(problem):
-    # The problem's track is the planner's: a fallback would repeat the same levels.
+    # The problem's track is the planner's, in more than 2 x 14 pieces already: a fallback
+    # would repeat the same levels.
     calls = []
 
     def attempt(level):
