@@ -175,14 +175,16 @@ def _refined_min(fn, u: np.ndarray, values: np.ndarray) -> float:
     """Least value of ``fn`` along ``u``: the lowest sampled local minima, zoomed in on.
 
     Each of the :data:`_REFINED_MINIMA` lowest local minima of the samples ``values`` (ends
-    included) is bracketed by its neighbours and zoomed in on (:func:`_zoom`).
+    included) is bracketed by the samples two away on either side and zoomed in on
+    (:func:`_zoom`): a knot a rounding error away from a uniform sample makes a neighbour
+    that brackets nothing (a peak beside such a pair was missed by 4.5 %).
     """
     left = np.r_[np.inf, values[:-1]]
     right = np.r_[values[1:], np.inf]
     cand = np.nonzero((values <= left) & (values <= right))[0]
     cand = cand[np.argsort(values[cand], kind="stable")][:_REFINED_MINIMA]
-    lo = u[np.maximum(cand - 1, 0)]
-    hi = u[np.minimum(cand + 1, len(u) - 1)]
+    lo = u[np.maximum(cand - 2, 0)]
+    hi = u[np.minimum(cand + 2, len(u) - 1)]
     return _zoom(fn, lo, hi, float(values.min()))
 
 

@@ -163,3 +163,32 @@ def test_collision_free_at_the_buffer_allows_round_off_only(gap, safe):
     m = compute_metrics(scenario, Spline(clamp(np.linspace(0, 1, 4)[1:-1]), c, 3), UavLimits())
     assert m.min_clearance_m == pytest.approx(5.0 + gap, abs=1e-12)
     assert m.collision_free is safe
+
+
+def test_a_curvature_peak_beside_a_near_duplicate_sample_is_found():
+    # A ga+refine curve from a probe: the middle of the span around u = 0.5 lands 6e-17 from
+    # the uniform sample 0.5, and the peak just beyond that pair was missed (0.030377 1/m
+    # reported against 0.031802). A near-stall there (control points 6 and 7 out of order).
+    knots = np.r_[[0.0] * 4, [0.08280033997658841, 0.16560067995317684, 0.25245539539601647,
+                              0.3514732372376099, 0.45049107907920327, 0.5495089209207966,
+                              0.6485267627623902, 0.7475446046039835, 0.8343993200468233,
+                              0.9171996600234116], [1.0] * 4]
+    c = np.array([
+        [0.0, 100.0, 40.0], [0.6629970924923692, 98.18420448106006, 40.000003975236226],
+        [14.990297328747113, 58.77389806413478, 39.99507220153676],
+        [63.13246863096684, 0.0, 39.99991970350128], [107.29321861626966, 0.0, 39.99999585453395],
+        [139.64132809218646, 0.0, 40.00003225496087], [272.0650267260417, 0.0, 40.00001388291909],
+        [227.9120249985238, 0.0, 40.00002433778486],
+        [360.57256307167484, 2.7755575615628914e-17, 39.999980556696364],
+        [394.1057432500102, 0.0, 40.000017117778945], [437.3045245988712, 0.0, 39.99982923796414],
+        [484.8768220000848, 58.7930162907711, 39.986023487717596],
+        [499.35104769572473, 98.23969956231544, 39.99989978182599], [500.0, 100.0, 40.0]])
+    scenario = Scenario(name="strip", bounds=((0.0, 500.0), (0.0, 100.0), (0.0, 80.0)),
+                        start=tuple(c[0]), goal=tuple(c[-1]), buffer=5.0, obstacles=())
+    m = compute_metrics(scenario, Spline(knots, c, 3), UavLimits())
+    bs = BSpline(knots, c, 3)
+    u = np.linspace(0.4995, 0.5005, 200_001)
+    V, A = bs(u, 1), bs(u, 2)
+    peak = (np.linalg.norm(np.cross(V, A), axis=1) / np.linalg.norm(V, axis=1) ** 3).max()
+    assert peak == pytest.approx(0.0318019, rel=1e-5)
+    assert m.max_curvature_per_m == pytest.approx(peak, rel=1e-6)
