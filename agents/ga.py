@@ -458,9 +458,9 @@ class GARefineSolver:
     4. If nothing is safe, the whole search is repeated with more control points
        (:func:`agents.refine.escalation`; the returned spline then has more than
        ``problem.n_control``). If no level is safe, the levels are refined once more from
-       the fit to the track split into short pieces (:func:`agents.refine.dense_track`), then
-       from the planner's collision-free track (:func:`agents.refine.planner_track`: a track
-       given in the scenario file may run through obstacles); see
+       the planner's collision-free track (:func:`agents.refine.planner_track`: a track
+       given in the scenario file may run through obstacles), then from the fit to the track
+       split into short pieces (:func:`agents.refine.dense_track`); see
        :func:`agents.refine.escalate`. If nothing is safe in the end, the best result is
        returned and reported as colliding.
 

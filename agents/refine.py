@@ -384,9 +384,9 @@ def escalate(
     """Run ``attempt`` on each :func:`escalation` level until one is safe.
 
     With ``fallback``, when no level is safe, the levels are tried again from other starts:
-    the chord-length fit, with as many control points, to the problem's own track split into
-    short pieces (:func:`dense_track`), then, when the track is the scenario file's own, to
-    the planner's collision-free track (:func:`planner_track`); each start refined (with
+    the chord-length fit, with as many control points, to the planner's collision-free track
+    (:func:`planner_track`) when the track is the scenario file's own, then to the problem's
+    own track split into short pieces (:func:`dense_track`); each start refined (with
     ``fallback``) on J of the problem's own track, until one is safe. The split track lets
     the levels go past the waypoint count that caps them above, and its fit follows the
     track's corners where one through few waypoints overshoots them. A track given in the
@@ -427,8 +427,9 @@ def escalate(
     top = _top_level(problem.n_control, growth, max_growth)
     sources = [("its own track, split", lambda: dense_track(problem, top))]
     if problem.scenario.waypoints is not None:
-        # (For a planned track this would repeat the line above.)
-        sources.append(("the planner's track", lambda: planner_track(problem, top)))
+        # First, as it usually is safe where a file's track is not. (For a planned track
+        # this would repeat the split track.)
+        sources.insert(0, ("the planner's track", lambda: planner_track(problem, top)))
     for source, make in sources if fallback is not None else ():
         if chosen[0].safe:
             break
