@@ -406,7 +406,8 @@ def escalate(
     name : str
         Method name, for the warning when no level gives a safe curve.
     fallback : RefineConfig, optional
-        Refinement of the planner-track starts (default None: no fallback).
+        Refinement of the fallback starts, from the planner's track and the split track
+        (default None: no fallback).
 
     Returns
     -------
@@ -457,21 +458,26 @@ def _top_level(n_control: int, growth: float, max_growth: int) -> int:
     return n_control
 
 
+def _split(problem: Problem, scenario, track: np.ndarray, n_control: int) -> Problem:
+    """``problem``'s settings on ``track`` split into at least ``2 * n_control`` pieces: a
+    least-squares fit with up to ``n_control`` control points then follows it closely."""
+    length = float(np.linalg.norm(np.diff(track, axis=0), axis=1).sum())
+    track = densify(track, max(length, 1e-9) / (2 * max(n_control, 1)))
+    return Problem(scenario, track, problem.spline, problem.cost_config)
+
+
 def dense_track(problem: Problem, n_control: int) -> Problem | None:
     """The problem on its own track split into at least ``2 * n_control`` pieces, or None
     when the track has that many already.
 
     Escalation stops at the track's waypoint count, and a fit with about as many control
     points as waypoints interpolates them, overshooting every corner (a maze's 90-degree
-    turns in a corridor 1 m wider than the buffer); the fit to the split track follows the
-    same polyline closely, up to ``n_control`` control points.
+    turns in a corridor 1 m wider than twice the buffer); the fit to the split track follows
+    the same polyline closely, up to ``n_control`` control points.
     """
-    track = problem.waypoints
-    if len(track) - 1 >= 2 * n_control:
+    if len(problem.waypoints) - 1 >= 2 * n_control:
         return None
-    length = float(np.linalg.norm(np.diff(track, axis=0), axis=1).sum())
-    track = densify(track, max(length, 1e-9) / (2 * max(n_control, 1)))
-    return Problem(problem.scenario, track, problem.spline, problem.cost_config)
+    return _split(problem, problem.scenario, problem.waypoints, n_control)
 
 
 def planner_track(problem: Problem, n_control: int) -> Problem | None:
@@ -479,19 +485,16 @@ def planner_track(problem: Problem, n_control: int) -> Problem | None:
 
     The scenario's own planned track (:func:`~uav_spline_env.planner.raw_waypoints` without
     the file's waypoints, with the default :class:`~uav_spline_env.planner.PlannerConfig`, as
-    :meth:`Problem.from_scenario` plans), its segments split so that it has at least
-    ``2 * n_control`` pieces: a least-squares fit with up to ``n_control`` control points then
-    follows it closely. Same spline and cost settings. None when the planner finds no track.
+    :meth:`Problem.from_scenario` plans), split into at least ``2 * n_control`` pieces. Same
+    spline and cost settings. None when the planner finds no track.
     """
     scenario = replace(problem.scenario, waypoints=None)
     try:
         track = raw_waypoints(scenario)
-        length = float(np.linalg.norm(np.diff(track, axis=0), axis=1).sum())
-        track = densify(track, max(length, 1e-9) / (2 * max(n_control, 1)))
     except PlanningError as exc:
         logger.info("%s: no planner track to fall back on (%s)", scenario.name, exc)
         return None
-    return Problem(scenario, track, problem.spline, problem.cost_config)
+    return _split(problem, scenario, track, n_control)
 
 
 @dataclass(frozen=True)

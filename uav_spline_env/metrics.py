@@ -190,8 +190,8 @@ def _refined_min(fn, u: np.ndarray, values: np.ndarray) -> float:
 
 def _zoom(fn, lo: np.ndarray, hi: np.ndarray, best: float) -> float:
     """The least of ``best`` and ``fn`` inside the brackets ``[lo, hi]``: each bracket narrowed
-    sixteenfold five times on 33-point grids, vectorised over the brackets (to about 5e-10
-    in ``u`` for a bracket of two metric samples)."""
+    sixteenfold five times on 33-point grids, vectorised over the brackets (to about 1e-9
+    in ``u`` for a bracket of four metric samples)."""
     grid = _ZOOM_GRID
     rows = np.arange(len(lo))
     for _ in range(5):

@@ -29,10 +29,11 @@ decided before any cache is consulted. Otherwise the planner works in five steps
    (m), Euclidean heuristic (consistent, so the path is a shortest one on the grid graph), ties
    broken by smaller heuristic, then smaller flat cell index. The exact start and goal are
    linked to free cells within ``connect_radius_cells`` pitches by segments checked the same
-   way (against all obstacles). A start or goal on the buffer (or within a few centimetres
-   outside it), from which no such segment can be certified, first steps straight out from
-   its nearest obstacle to ``buffer + margin_m + edge_check_m``, along a segment that keeps the
-   buffer by convexity (:func:`_escape`).
+   way (against all obstacles). When no resolution gives a path and the start or goal lies
+   within ``margin_m + edge_check_m`` of the buffer (from a point on it no such segment can
+   be certified, nor from one a millimetre outside, in general), the search is repeated with
+   that point first stepping straight out from its nearest obstacle to that clearance, along a
+   segment that keeps the buffer by convexity (:func:`_escape`).
 4. **Retry.** With no path at ``resolution_m``, the search is repeated at half the pitch, down
    to ``min_resolution_m``; then :class:`PlanningError` is raised.
 5. **Waypoints.** Intermediate collinear grid vertices are removed (direction changes are
@@ -817,19 +818,36 @@ def _escape(scenario: Scenario, point: np.ndarray, clearance: float,
     """A point at clearance ``target`` straight out from the obstacle nearest ``point``.
 
     For a start or goal on (or just outside) the buffer, from which no certified segment
-    reaches a free cell. The segment to it keeps ``>= clearance``: the nearest obstacle is
-    convex, so its distance grows at unit rate along its outward normal, and every other one
-    is far enough away for the 1-Lipschitz bound. ``None`` when another obstacle is as near,
-    or the point would leave the airspace.
+    reaches a free cell. The step follows the nearest obstacle's outward normal for
+    ``target - clearance``, its end clipped into the airspace (a box, so the segment stays
+    inside; the clip may only remove rounding). The normals are taken a micrometre inside the
+    airspace, ``q``: on the floor beside a tower's rim the normal at the point itself may
+    point into the floor. The segment keeps the buffer and ends at ``target`` by convexity:
+    every obstacle's signed distance lies above its tangent plane at ``q``, an affine bound
+    that is checked at both ends of the step; obstacles farther than ``target`` plus the
+    step's length cannot come nearer (1-Lipschitz).
+
+    Returns
+    -------
+    ndarray, shape (3,), or None
+        ``None`` when ``clearance >= target``, or when the bound lets an obstacle come closer
+        than the buffer along the step or than ``target`` at its end.
     """
-    step = target - clearance
-    dist = np.sort(scenario.field.distances(point))
-    if step <= 0 or (len(dist) > 1 and dist[1] < target + step):
+    length = target - clearance
+    if not length > 0:
         return None
-    _, grad = scenario.field.signed_distance_and_gradient(point[None])
-    out = point + step * grad[0]
-    if not (abs(np.linalg.norm(grad[0]) - 1.0) < 1e-6 and scenario.bounds_distance(out) >= 0):
-        return None
+    lo, hi = scenario.bounds_array.T
+    q = np.clip(point, lo + 1e-6, hi - 1e-6)
+    _, grad = scenario.field.signed_distance_and_gradient(q[None])
+    out = np.clip(point + length * grad[0], lo, hi)
+    dist = scenario.field.distances(point)
+    for j in np.flatnonzero(dist < target + length):
+        own = ObstacleField([scenario.obstacles[scenario.field.order[j]]])
+        d_q, g_q = own.signed_distance_and_gradient(q[None])
+        # The tangent plane at q, at the step's two ends (an affine bound: its least there).
+        if (d_q[0] + g_q[0] @ (point - q) < scenario.buffer - 1e-9
+                or d_q[0] + g_q[0] @ (out - q) < target - 1e-9):
+            return None
     return out
 
 
@@ -869,9 +887,11 @@ def _plan_at(
     goal: np.ndarray,
     c_start: float,
     c_goal: float,
+    escape: bool = False,
 ) -> np.ndarray | None:
     """One attempt at pitch ``pitch``: the vertices between start and goal ``(m, 3)`` (the
-    thinned grid path, with any escape points from :func:`_escape` at its ends), or ``None``."""
+    thinned grid path, with ``escape`` any escape points from :func:`_escape` at its ends),
+    or ``None``."""
     threshold = scenario.buffer + config.margin_m
     min_len = config.edge_check_m
     grid = _build_grid(scenario, pitch, threshold, min_len)
@@ -880,7 +900,7 @@ def _plan_at(
     for label, point, clearance in (("start", start, c_start), ("goal", goal, c_goal)):
         links = _endpoint_links(scenario, grid, point, clearance, radius, min_len)
         hop = None
-        if not links:
+        if not links and escape:
             # On (or just outside) the buffer no certified segment may leave the point:
             # step straight out from the obstacle first.
             hop = _escape(scenario, point, clearance,
@@ -939,14 +959,23 @@ def _line_of_sight(
 def _plan_uncached(scenario: Scenario, config: PlannerConfig, ends: Endpoints) -> np.ndarray:
     t0 = time.perf_counter()
     start, goal, c_start, c_goal = ends
+    # Escape steps only where the grid alone finds nothing, so that every track planned
+    # without them stays as it was (the cache key does not change); from a point on the
+    # buffer no certified segment leaves, so that pass alone.
+    slack = min(c_start, c_goal) - scenario.buffer
+    modes = [False] if slack >= _EPS else []
+    if slack < config.margin_m + config.edge_check_m:
+        modes.append(True)
+    passes = [(escape, pitch) for escape in modes for pitch in _resolutions(config, scenario)]
     tried = []
-    for pitch in _resolutions(config, scenario):
+    for escape, pitch in passes:
         n_cells = _n_cells(scenario, pitch)
         if n_cells > config.max_cells:
             logger.info("skipping resolution %g m: %d cells > max_cells", pitch, n_cells)
             continue
-        tried.append(pitch)
-        cells = _plan_at(scenario, config, pitch, start, goal, c_start, c_goal)
+        if pitch not in tried:
+            tried.append(pitch)
+        cells = _plan_at(scenario, config, pitch, start, goal, c_start, c_goal, escape)
         if cells is None:
             logger.info("%s: no path at resolution %g m", scenario.name, pitch)
             continue

@@ -279,7 +279,8 @@ class ObstacleField:
             g = np.zeros_like(pc)
             out = (dr > 0) | (dz > 0)
             a, b = np.maximum(dr, 0.0), np.maximum(dz, 0.0)
-            n = np.maximum(np.hypot(a, b), 1e-12)
+            # No floor on the norm: 1e-14 m outside, one made the gradient 0.014 long.
+            n = np.where(out, np.hypot(a, b), 1.0)
             g[:, :2] = np.where(out[:, None], (a / n)[:, None] * e_r, 0.0)
             g[:, 2] = np.where(out, b / n * sz, 0.0)
             inside_r = ~out & (dr >= dz)
@@ -298,7 +299,7 @@ class ObstacleField:
             qp = np.maximum(q, 0.0)
             n = np.sqrt((qp**2).sum(axis=-1))
             out = n > 0
-            g = np.where(out[:, None], qp * s / np.maximum(n, 1e-12)[:, None], 0.0)
+            g = np.where(out[:, None], qp * s / np.where(out, n, 1.0)[:, None], 0.0)
             k = q.argmax(axis=-1)
             rows = np.nonzero(~out)[0]
             g[rows, k[rows]] = s[rows, k[rows]]

@@ -237,9 +237,9 @@ def test_planner_track_is_dense_and_clear(problem):
     assert track.scenario.field.distances(track.waypoints).min() >= problem.scenario.buffer
 
 
-def test_planner_tracks_are_not_refined_twice(problem):
-    # The problem's track is the planner's, in more than 2 x 14 pieces already: a fallback
-    # would repeat the same levels.
+def test_a_planned_track_split_finely_enough_is_not_refined_twice(problem):
+    # The problem's track is the planner's, in more than 2 x 14 pieces already (the top level
+    # with max_growth 0): neither fallback would start from another track.
     calls = []
 
     def attempt(level):

@@ -8,7 +8,7 @@ import os
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from uav_spline_env import planner
@@ -263,32 +263,69 @@ def test_endpoints_on_the_buffer_step_straight_out(obstacles, kw, first_step):
         assert s.signed_distance(path[-2]) == pytest.approx(s.buffer + 0.75)
 
 
-@settings(max_examples=300, deadline=None)
+def _on_the_buffer(rng: np.random.Generator, buffer: float) -> tuple[Obstacle, np.ndarray]:
+    """A floor-standing box or cylinder and a point exactly ``buffer`` from it: off a face, an
+    edge, a corner or a rim, at the floor's height or above."""
+    z1 = float(rng.uniform(20.0, 200.0))
+    if rng.random() < 0.5:
+        lo, hi = np.array([400.0, 400.0, 0.0]), np.array([600.0, 600.0, z1])
+        # Each axis below, inside or above the box; the point at ``buffer`` from the box.
+        side = rng.integers(-1, 2, 3)
+        side[2] = max(side[2], 0) if rng.random() < 0.5 else 0  # not below the floor
+        if not side.any():
+            side[0] = 1
+        inside = rng.uniform(lo, hi)
+        direction = np.where(side != 0, side * rng.uniform(0.1, 1.0, 3), 0.0)
+        direction /= np.linalg.norm(direction)
+        base = np.where(side < 0, lo, np.where(side > 0, hi, inside))
+        point = base + buffer * direction
+        if rng.random() < 0.3 and side[2] == 0:
+            point[2] = 0.0  # on the airspace floor
+        return Box(min=tuple(lo), max=tuple(hi)), point
+    angle = rng.uniform(0.0, 2 * np.pi)
+    radial = np.array([np.cos(angle), np.sin(angle), 0.0])
+    over = rng.random() < 0.3
+    z = z1 + buffer if over else (0.0 if rng.random() < 0.3 else rng.uniform(0.0, z1))
+    r = rng.uniform(0.0, 100.0) if over else 100.0 + buffer
+    return Cylinder(center=(500.0, 500.0), radius=100.0, z=(0.0, z1)), np.array(
+        [500.0, 500.0, 0.0]) + r * radial + (0.0, 0.0, z)
+
+
+@settings(max_examples=400, deadline=None)
 @given(seed=st.integers(min_value=0, max_value=100_000))
 def test_a_step_out_from_the_buffer_keeps_it(seed):
-    # A rooftop start at the buffer with small obstacles scattered a few metres around it:
-    # whenever the planner steps out, the step keeps the buffer and ends at the target.
+    # A point on the buffer of a floor-standing obstacle, with small obstacles scattered a
+    # few metres around it: whenever the planner steps out, the step keeps the buffer, stays
+    # in the airspace and ends at the target; alone beside the obstacle, it always steps out.
     rng = np.random.default_rng(seed)
-    start = np.array([500.0, 500.0, 305.0])
+    buffer = float(rng.choice([0.0, 5.0]))
+    main, start = _on_the_buffer(rng, buffer)
     others = []
-    for _ in range(int(rng.integers(1, 4))):
-        c = start + rng.uniform(-8.0, 8.0, 3) + (0.0, 0.0, 1.0)
-        if rng.random() < 0.5:
-            others.append(Cylinder(center=(float(c[0]), float(c[1])),
-                                   radius=float(rng.uniform(0.1, 1.0)),
-                                   z=(float(c[2]), float(c[2] + rng.uniform(0.05, 2.0)))))
-        else:
-            h = rng.uniform(0.05, 1.0, 3)
-            others.append(Box(min=tuple(map(float, c - h)), max=tuple(map(float, c + h))))
-    s = make([ROOF, *others], start=tuple(start))
+    for _ in range(int(rng.integers(0, 4))):
+        c = start + rng.uniform(-8.0, 8.0, 3)
+        h = rng.uniform(0.05, 1.0, 3)
+        others.append(Box(min=tuple(map(float, c - h)), max=tuple(map(float, c + h))))
+    s = make([main, *others], start=tuple(map(float, start)), buffer=buffer)
     clearance = float(s.signed_distance(start))
-    if clearance < s.buffer:
-        return
-    out = planner._escape(s, start, clearance, s.buffer + 0.75)
+    assume(clearance >= buffer - 1e-9 and s.bounds_distance(start) >= 0)
+    target = buffer + 0.75
+    out = planner._escape(s, start, clearance, target)
+    if not others:
+        assert out is not None
     if out is not None:
         seg = start + np.linspace(0.0, 1.0, 2001)[:, None] * (out - start)
-        assert s.signed_distance(seg).min() >= s.buffer - 1e-9
-        assert s.signed_distance(out) >= s.buffer + 0.75 - 1e-9
+        assert s.signed_distance(seg).min() >= buffer - 1e-9
+        assert s.bounds_distance(seg).min() >= 0.0
+        assert s.signed_distance(out) >= target - 1e-9
+
+
+def test_a_start_the_grid_can_link_is_planned_without_a_step():
+    # 2 mm outside the buffer: no link at 20 m, one at 10 m. The track is the one the grid
+    # gives (planned before escape steps existed), not a step out at 20 m.
+    s = make([ROOF, TOWER], start=(505.0, 505.0, 305.002))
+    path = plan_path(s, NO_CACHE)
+    assert_valid(s, path)
+    assert path[1][2] != pytest.approx(305.75)
 
 
 def test_goal_outside_bounds_raises():

@@ -100,6 +100,17 @@ def test_gradient_matches_finite_differences():
     np.testing.assert_allclose(g[ok], fd[ok], atol=1e-4)
 
 
+@pytest.mark.parametrize("gap", [0.0, 1e-14, 1e-9, 1.0])
+def test_gradient_is_a_unit_normal_right_at_the_surface(gap):
+    # A norm floor of 1e-12 made the gradient 0.014 long 1e-14 m outside a cylinder's side.
+    f = ObstacleField([Cylinder((0, 0), 5, (0, 10)), Box((20, -5, 0), (30, 10, 12))])
+    p = np.array([[5.0 + gap, 0.0, 5.0], [0.0, 0.0, 10.0 + gap], [30.0 + gap, 0.0, 6.0],
+                  [25.0, 0.0, 12.0 + gap], [30.0 + gap, 10.0 + gap, 12.0 + gap]])
+    _, g = f.signed_distance_and_gradient(p)
+    np.testing.assert_allclose(np.linalg.norm(g, axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(g[:4], [[1, 0, 0], [0, 0, 1], [1, 0, 0], [0, 0, 1]], atol=1e-12)
+
+
 @settings(max_examples=25, deadline=None)
 @given(st.integers(0, 10_000))
 def test_band_is_exact_inside_reach(seed):
