@@ -426,15 +426,17 @@ def escalate(
             break
     assert chosen is not None
     top = _top_level(problem.n_control, growth, max_growth)
-    sources = [("its own track, split", lambda: dense_track(problem, top))]
-    if problem.scenario.waypoints is not None:
-        # First, as it usually is safe where a file's track is not. (For a planned track
-        # this would repeat the split track.)
-        sources.insert(0, ("the planner's track", lambda: planner_track(problem, top)))
-    for source, make in sources if fallback is not None else ():
+    sources = []
+    if fallback is not None:
+        if problem.scenario.waypoints is not None:
+            # First, as it usually is safe where a file's track is not. (For a planned
+            # track this would repeat the split track.)
+            sources.append(("the planner's track", planner_track))
+        sources.append(("its own track, split", dense_track))
+    for source, make in sources:
         if chosen[0].safe:
             break
-        track = make()
+        track = make(problem, top)
         for level in escalation(track, growth, max_growth) if track is not None else ():
             res = refine(problem.with_n_control(level.n_control),
                          level.spline_from_knots(level.chord_knots()), fallback)

@@ -887,11 +887,11 @@ def _plan_at(
     goal: np.ndarray,
     c_start: float,
     c_goal: float,
-    escape: bool = False,
+    escape_to: float | None = None,
 ) -> np.ndarray | None:
     """One attempt at pitch ``pitch``: the vertices between start and goal ``(m, 3)`` (the
-    thinned grid path, with ``escape`` any escape points from :func:`_escape` at its ends),
-    or ``None``."""
+    thinned grid path, with any steps out to clearance ``escape_to`` (:func:`_escape`) at
+    its ends), or ``None``."""
     threshold = scenario.buffer + config.margin_m
     min_len = config.edge_check_m
     grid = _build_grid(scenario, pitch, threshold, min_len)
@@ -900,11 +900,10 @@ def _plan_at(
     for label, point, clearance in (("start", start, c_start), ("goal", goal, c_goal)):
         links = _endpoint_links(scenario, grid, point, clearance, radius, min_len)
         hop = None
-        if not links and escape:
+        if not links and escape_to is not None:
             # On (or just outside) the buffer no certified segment may leave the point:
             # step straight out from the obstacle first.
-            hop = _escape(scenario, point, clearance,
-                          scenario.buffer + config.margin_m + config.edge_check_m)
+            hop = _escape(scenario, point, clearance, escape_to)
             if hop is not None:
                 links = _endpoint_links(scenario, grid, hop,
                                         float(scenario.signed_distance(hop)), radius, min_len)
@@ -962,20 +961,21 @@ def _plan_uncached(scenario: Scenario, config: PlannerConfig, ends: Endpoints) -
     # Escape steps only where the grid alone finds nothing, so that every track planned
     # without them stays as it was (the cache key does not change); from a point on the
     # buffer no certified segment leaves, so that pass alone.
-    slack = min(c_start, c_goal) - scenario.buffer
-    modes = [False] if slack >= _EPS else []
-    if slack < config.margin_m + config.edge_check_m:
-        modes.append(True)
-    passes = [(escape, pitch) for escape in modes for pitch in _resolutions(config, scenario)]
+    escape_to = scenario.buffer + config.margin_m + config.edge_check_m
+    tightest = min(c_start, c_goal)
+    modes = [None] if tightest >= scenario.buffer + _EPS else []
+    if tightest < escape_to:
+        modes.append(escape_to)
+    passes = [(mode, pitch) for mode in modes for pitch in _resolutions(config, scenario)]
     tried = []
-    for escape, pitch in passes:
+    for mode, pitch in passes:
         n_cells = _n_cells(scenario, pitch)
         if n_cells > config.max_cells:
             logger.info("skipping resolution %g m: %d cells > max_cells", pitch, n_cells)
             continue
         if pitch not in tried:
             tried.append(pitch)
-        cells = _plan_at(scenario, config, pitch, start, goal, c_start, c_goal, escape)
+        cells = _plan_at(scenario, config, pitch, start, goal, c_start, c_goal, mode)
         if cells is None:
             logger.info("%s: no path at resolution %g m", scenario.name, pitch)
             continue
