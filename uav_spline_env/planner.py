@@ -5,7 +5,7 @@ The planner returns a jagged, collision-free polyline from ``scenario.start`` to
 from start to goal keeps ``buffer + margin_m`` from every obstacle (checked as the edges
 below), that segment, split by ``max_spacing_m``, is the track: the shortest path, which a
 grid can only approximate (a 20 m grid turned a clear 20 m hop into a 37 m zig-zag). It is
-decided before any cache is consulted. Otherwise the planner works in five steps:
+decided before any cache is consulted. Otherwise the planner works in six steps:
 
 1. **Grid.** Cell centres of a regular grid of pitch ``resolution_m`` inside the airspace
    bounds. Each cell gets its clearance, the exact signed distance of its centre to the
@@ -35,8 +35,15 @@ decided before any cache is consulted. Otherwise the planner works in five steps
    that point first stepping straight out from its nearest obstacle to that clearance, along a
    segment that keeps the buffer by convexity (:func:`_escape`).
 4. **Retry.** With no path at ``resolution_m``, the search is repeated at half the pitch, down
-   to ``min_resolution_m``; then :class:`PlanningError` is raised.
-5. **Waypoints.** Intermediate collinear grid vertices are removed (direction changes are
+   to ``min_resolution_m``.
+5. **Narrow passages.** Still without a path, the pitches are tried again with the grid's
+   free components joined through gaps between two obstacles that may hold no free cell
+   (``2 * buffer < gap < 2 * (buffer + margin_m + pitch)``): a straight segment through the
+   middle of the gap, along each of the two axes most nearly perpendicular to it, out to
+   where the clearance reaches ``buffer + margin_m + pitch``, checked exactly like an edge
+   (:func:`_passages`). A shortest route over such segments and the grid is searched
+   (:func:`_route_via_passages`); then :class:`PlanningError` is raised.
+6. **Waypoints.** Intermediate collinear grid vertices are removed (direction changes are
    kept; no line-of-sight shortcutting, no smoothing), then segments longer than
    ``max_spacing_m`` are split into equal pieces.
 
@@ -65,7 +72,7 @@ import numpy as np
 import scipy.ndimage
 
 from uav_spline_env.io import obstacle_to_dict, write_bytes_atomic
-from uav_spline_env.world import Cylinder, Obstacle, ObstacleField, Scenario
+from uav_spline_env.world import Box, Cylinder, Obstacle, ObstacleField, Scenario
 
 __all__ = [
     "PlannerConfig",
@@ -851,6 +858,174 @@ def _escape(scenario: Scenario, point: np.ndarray, clearance: float,
     return out
 
 
+#: Alternating projections stop when the nearest point moves less than this, m.
+_PROJECTION_TOL = 1e-9
+_PROJECTION_ITERATIONS = 200
+
+
+def _project(o: Obstacle, p: np.ndarray) -> np.ndarray:
+    """The point of obstacle ``o`` nearest ``p`` (``p`` itself when inside), shape (3,)."""
+    if isinstance(o, Cylinder):
+        centre = np.asarray(o.center, dtype=float)
+        v = p[:2] - centre
+        rho = math.hypot(v[0], v[1])
+        xy = centre + v * (o.radius / rho) if rho > o.radius else p[:2]
+        return np.array([xy[0], xy[1], min(max(p[2], o.z[0]), o.z[1])])
+    return np.clip(p, o.min, o.max)
+
+
+def _nearest_points(a: Obstacle, b: Obstacle) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest points of two obstacles, ``(3,)`` each, by alternating projections (which
+    converge for convex sets). Two boxes apart along one axis face each other over a
+    rectangle; their pair is taken at its centre, the middle of the gap."""
+    lo_a, hi_a = _obstacle_aabb(a)
+    lo_b, hi_b = _obstacle_aabb(b)
+    apart = np.maximum(lo_b - hi_a, lo_a - hi_b) > 0
+    if isinstance(a, Box) and isinstance(b, Box) and apart.sum() == 1:
+        middle = 0.5 * (np.maximum(lo_a, lo_b) + np.minimum(hi_a, hi_b))
+        return _project(a, middle), _project(b, middle)
+    pa = _project(a, 0.5 * (lo_b + hi_b))
+    for _ in range(_PROJECTION_ITERATIONS):
+        nxt = _project(a, _project(b, pa))
+        moved = float(np.abs(nxt - pa).max())
+        pa = nxt
+        if moved < _PROJECTION_TOL:
+            break
+    return pa, _project(b, pa)
+
+
+def _passages(
+    scenario: Scenario, threshold: float, pitch: float, min_len: float
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Straight segments through gaps between two obstacles that a grid at ``pitch`` may not
+    resolve.
+
+    A gap whose nearest points lie ``g`` apart, ``2 * buffer < g < 2 * (threshold + pitch)``,
+    may hold no free cell. Through its middle, a line runs along each of the two coordinate
+    axes most nearly perpendicular to the gap, both ways, to the first point (a quarter
+    pitch apart) inside the airspace with clearance ``>= threshold + pitch``: a free cell lies
+    within ``sqrt(3) / 2`` pitch of it, linked by a segment that keeps ``threshold + pitch / 8``
+    (1-Lipschitz). The segments between those two points that keep ``buffer`` from every
+    obstacle (:func:`_segments_safe`) are returned, in obstacle order, as ``(end, end)``.
+    """
+    field = scenario.field
+    lo, hi = scenario.bounds_array.T
+    obstacles = scenario.obstacles
+    boxes = [_obstacle_aabb(o) for o in obstacles]
+    widest = 2.0 * (threshold + pitch)
+    exit_level = threshold + pitch
+    step = 0.25 * pitch
+    out = []
+    for i, j in itertools.combinations(range(len(obstacles)), 2):
+        (lo_i, hi_i), (lo_j, hi_j) = boxes[i], boxes[j]
+        if np.linalg.norm(np.maximum(np.maximum(lo_j - hi_i, lo_i - hi_j), 0.0)) >= widest:
+            continue  # their bounding boxes are farther apart: so are they
+        pa, pb = _nearest_points(obstacles[i], obstacles[j])
+        gap = float(np.linalg.norm(pb - pa))
+        if not 2.0 * (scenario.buffer + _EPS) < gap < widest:
+            continue
+        centre, normal = 0.5 * (pa + pb), (pb - pa) / gap
+        reach = float(np.linalg.norm(np.maximum(hi_i, hi_j) - np.minimum(lo_i, lo_j)))
+        s = step * np.arange(1, int(math.ceil((reach + exit_level) / step)) + 1)
+        for axis in np.argsort(np.abs(normal), kind="stable")[:2]:
+            d = np.eye(3)[axis] - normal[axis] * normal
+            d /= np.linalg.norm(d)
+            ends = []
+            for sign in (-1.0, 1.0):
+                pts = centre + sign * s[:, None] * d
+                inside = np.all((pts >= lo) & (pts <= hi), axis=1)
+                clear = field.signed_distance(pts)
+                # The first point out of the gap, before the line leaves the airspace or
+                # meets an obstacle.
+                stop = np.flatnonzero(~inside | (clear < scenario.buffer))
+                good = np.flatnonzero(inside & (clear >= exit_level))
+                good = good[good < (stop[0] if stop.size else len(s))]
+                if good.size:
+                    ends.append((pts[good[0]], float(clear[good[0]])))
+            if len(ends) == 2:
+                (e0, c0), (e1, c1) = ends
+                if _segments_safe(field, e0[None], e1[None], np.array([c0]), np.array([c1]),
+                                  scenario.buffer, min_len)[0]:
+                    out.append((e0, e1))
+    return out
+
+
+def _route_via_passages(
+    scenario: Scenario,
+    config: PlannerConfig,
+    grid: _Grid,
+    a: np.ndarray,
+    a_links: dict[int, float],
+    b: np.ndarray,
+    b_links: dict[int, float],
+) -> np.ndarray | None:
+    """Vertices ``(m, 3)`` strictly between ``a`` and ``b`` over the grid and the narrow
+    passages of :func:`_passages`, or ``None``.
+
+    The points are ``a``, ``b`` and the ends of every passage whose ends link to free cells
+    of two different free components (26-connected). Dijkstra finds the shortest route over
+    them: a passage costs its length, two points that link into a common component cost their
+    distance (a lower bound of the grid path between them). Each such leg is then searched by
+    A*; a leg it cannot find is dropped and the route searched again.
+    """
+    threshold = scenario.buffer + config.margin_m
+    min_len, radius = config.edge_check_m, config.connect_radius_cells
+    labels, _ = scipy.ndimage.label(grid.free.reshape(grid.shape), structure=np.ones((3, 3, 3)))
+    labels = labels.ravel()
+    component = [{int(labels[c]) for c in a_links}, {int(labels[c]) for c in b_links}]
+    points, links, across = [a, b], [a_links, b_links], {}
+    for ends in _passages(scenario, threshold, grid.pitch, min_len):
+        found = [_endpoint_links(scenario, grid, e, float(scenario.signed_distance(e)), radius,
+                                 min_len) for e in ends]
+        joins = [{int(labels[c]) for c in f} for f in found]
+        if all(found) and not joins[0] & joins[1]:  # one that joins two components
+            n = len(points)
+            points += list(ends)
+            links += found
+            component += joins
+            across[n], across[n + 1] = n + 1, n
+    n = len(points)
+    # Neighbours: across a passage, or linked into a common component.
+    near = [[v for v in range(n) if v != u and (across.get(u) == v or component[u] & component[v])]
+            for u in range(n)]
+    cost = np.linalg.norm(np.asarray(points)[:, None] - np.asarray(points)[None], axis=-1)
+    legs: dict[tuple[int, int], list[int] | None] = {}
+    while True:
+        dist, prev = [math.inf] * n, [-1] * n
+        dist[0] = 0.0
+        heap = [(0.0, 0)]
+        while heap:
+            d, u = heapq.heappop(heap)
+            if d > dist[u] or u == 1:
+                continue
+            for v in near[u]:
+                if legs.get((u, v), ()) is not None and d + cost[u, v] < dist[v]:
+                    dist[v], prev[v] = d + cost[u, v], u
+                    heapq.heappush(heap, (dist[v], v))
+        if math.isinf(dist[1]):
+            return None
+        route = [1]
+        while route[-1] != 0:
+            route.append(prev[route[-1]])
+        route.reverse()
+        chain, found = [], True
+        for u, v in itertools.pairwise(route):
+            if across.get(u) != v:
+                if (u, v) not in legs:
+                    path = _astar(grid, points[v], links[u], links[v])
+                    legs[(u, v)], legs[(v, u)] = path, None if path is None else path[::-1]
+                if legs[(u, v)] is None:
+                    found = False
+                    break
+                chain.append(_thin(grid, legs[(u, v)]))
+            if v != 1:
+                chain.append(points[v][None])
+        if found:
+            crossed = sum(across.get(u) == v for u, v in itertools.pairwise(route))
+            logger.debug("route through %d narrow passages", crossed)
+            return np.concatenate(chain, axis=0)
+
+
 def _n_cells(scenario: Scenario, pitch: float) -> int:
     # Counted, not built: a huge airspace would not fit its axis arrays in memory.
     return math.prod(_axis_count(hi - lo, pitch) + 2 for lo, hi in scenario.bounds_array)
@@ -888,10 +1063,12 @@ def _plan_at(
     c_start: float,
     c_goal: float,
     escape_to: float | None = None,
+    passages: bool = False,
 ) -> np.ndarray | None:
     """One attempt at pitch ``pitch``: the vertices between start and goal ``(m, 3)`` (the
     thinned grid path, with any steps out to clearance ``escape_to`` (:func:`_escape`) at
-    its ends), or ``None``."""
+    its ends), or ``None``. With ``passages``, the grid's free components may be joined by
+    straight segments through gaps too narrow for the grid (:func:`_route_via_passages`)."""
     threshold = scenario.buffer + config.margin_m
     min_len = config.edge_check_m
     grid = _build_grid(scenario, pitch, threshold, min_len)
@@ -912,13 +1089,21 @@ def _plan_at(
             return None
         ends.append((hop, links))
     (start_hop, start_links), (goal_hop, goal_links) = ends
-    if not _maybe_connected(grid, start_links, goal_links):
-        logger.debug("resolution %g m: start and goal in different free components", pitch)
-        return None
-    path = _astar(grid, goal if goal_hop is None else goal_hop, start_links, goal_links)
-    if path is None:
-        return None
-    chain = [_thin(grid, path)]
+    a = start if start_hop is None else start_hop
+    b = goal if goal_hop is None else goal_hop
+    if passages:
+        route = _route_via_passages(scenario, config, grid, a, start_links, b, goal_links)
+        if route is None:
+            return None
+        chain = [route]
+    else:
+        if not _maybe_connected(grid, start_links, goal_links):
+            logger.debug("resolution %g m: start and goal in different free components", pitch)
+            return None
+        path = _astar(grid, b, start_links, goal_links)
+        if path is None:
+            return None
+        chain = [_thin(grid, path)]
     if start_hop is not None:
         chain.insert(0, start_hop[None])
     if goal_hop is not None:
@@ -966,18 +1151,23 @@ def _plan_uncached(scenario: Scenario, config: PlannerConfig, ends: Endpoints) -
     modes = [None] if tightest >= scenario.buffer + _EPS else []
     if tightest < escape_to:
         modes.append(escape_to)
-    passes = [(mode, pitch) for mode in modes for pitch in _resolutions(config, scenario)]
+    pitches = _resolutions(config, scenario)
+    passes = [(mode, pitch, False) for mode in modes for pitch in pitches]
+    # Last, gaps too narrow for the grid, each crossed by one straight segment: again only
+    # where nothing else was found, so no earlier plan changes.
+    passes += [(mode, pitch, True) for mode in modes for pitch in pitches]
     tried = []
-    for mode, pitch in passes:
+    for mode, pitch, passages in passes:
         n_cells = _n_cells(scenario, pitch)
         if n_cells > config.max_cells:
             logger.info("skipping resolution %g m: %d cells > max_cells", pitch, n_cells)
             continue
         if pitch not in tried:
             tried.append(pitch)
-        cells = _plan_at(scenario, config, pitch, start, goal, c_start, c_goal, mode)
+        cells = _plan_at(scenario, config, pitch, start, goal, c_start, c_goal, mode, passages)
         if cells is None:
-            logger.info("%s: no path at resolution %g m", scenario.name, pitch)
+            logger.info("%s: no path at resolution %g m%s", scenario.name, pitch,
+                        " through narrow passages" if passages else "")
             continue
         chain = np.concatenate([start[None], cells, goal[None]], axis=0)
         step = np.sqrt((np.diff(chain, axis=0) ** 2).sum(axis=-1))
@@ -987,10 +1177,11 @@ def _plan_uncached(scenario: Scenario, config: PlannerConfig, ends: Endpoints) -
         result = densify(chain, config.max_spacing_m)
         result[0], result[-1] = start, goal
         logger.info(
-            "%s: planned %d waypoints at resolution %g m in %.3f s",
+            "%s: planned %d waypoints at resolution %g m%s in %.3f s",
             scenario.name,
             len(result),
             pitch,
+            " through narrow passages" if passages else "",
             time.perf_counter() - t0,
         )
         return result
@@ -1000,9 +1191,10 @@ def _plan_uncached(scenario: Scenario, config: PlannerConfig, ends: Endpoints) -
     raise PlanningError(
         f"{scenario.name}: no collision-free path from start to goal at resolution "
         f"{tried[0]:g} m "
-        f"(retried down to {tried[-1]:g} m): start or goal enclosed, or every gap narrower than "
-        f"about 2 x (buffer + margin) + pitch = {gap:g} m (give the raw track as waypoints, or "
-        "plan with a finer PlannerConfig.min_resolution_m)"
+        f"(retried down to {tried[-1]:g} m, and through narrow gaps between two obstacles): "
+        f"start or goal enclosed, or every way out narrower than about "
+        f"2 x (buffer + margin) + pitch = {gap:g} m along more than a straight slot (give the "
+        "raw track as waypoints, or plan with a finer PlannerConfig.min_resolution_m)"
     )
 
 

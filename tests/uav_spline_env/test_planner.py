@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from uav_spline_env import planner
 from uav_spline_env.planner import PlannerConfig, PlanningError, plan_path, raw_waypoints
-from uav_spline_env.world import Box, Cylinder, Obstacle, Scenario
+from uav_spline_env.world import Box, Cylinder, Obstacle, ObstacleField, Scenario
 
 BOUNDS = ((0.0, 2000.0), (0.0, 2000.0), (0.0, 500.0))
 START = (0.0, 0.0, 20.0)
@@ -211,6 +211,112 @@ def test_dense_boxes_with_narrow_streets():
     ]
     s = make(obstacles)
     assert_valid(s, plan_path(s, NO_CACHE))
+
+
+def slot_between(a: Obstacle, b: Obstacle, name: str = "slot") -> Scenario:
+    return make([a, b], name=name)
+
+
+NARROW = {
+    # A 12 m slot in a wall: free centres need 5.5 m from both sides, so a band 1 m wide
+    # (x in [1005.5, 1006.5]) that no grid of pitch 5 m or more hits.
+    "vertical slot": wall_with_gap(1000.0, 12.0),
+    "off-grid slot": wall_with_gap(1013.7, 13.7),
+    "horizontal slot": [Box(min=(0.0, 900.0, 0.0), max=(2000.0, 920.0, 238.3)),
+                        Box(min=(0.0, 900.0, 250.3), max=(2000.0, 920.0, 500.0))],
+    # A 66 m gap in a wall closed by two towers but for 12 m between them.
+    "between towers": wall_with_gap(980.0, 70.0) + [
+        Cylinder(center=(990.0, 910.0), radius=20.0, z=(0.0, 500.0)),
+        Cylinder(center=(1042.0, 910.0), radius=20.0, z=(0.0, 500.0))],
+    "two walls": wall_with_gap(500.0, 12.0) + wall_with_gap(1500.0, 12.0, y0=1300.0),
+}
+
+
+@pytest.mark.parametrize("name", NARROW)
+def test_a_gap_narrower_than_the_grid_is_crossed_by_one_segment(name, caplog, monkeypatch):
+    s = make(NARROW[name], name=name)
+    with caplog.at_level(logging.INFO, logger=planner.__name__):
+        path = plan_path(s, NO_CACHE)
+    assert_valid(s, path)
+    assert "through narrow passages" in caplog.text
+    # Without the passages there is no path at all.
+    monkeypatch.setattr(planner, "_route_via_passages", lambda *args: None)
+    with pytest.raises(PlanningError, match="no collision-free path"):
+        plan_path(s, NO_CACHE)
+
+
+def test_the_passage_runs_through_the_middle_of_the_slot():
+    s = make(wall_with_gap(1000.0, 12.0))
+    xs = crossings(plan_path(s, NO_CACHE), 910.0)
+    assert len(xs) >= 1
+    np.testing.assert_allclose(xs, 1006.0, atol=1e-9)
+
+
+def test_a_gap_narrower_than_twice_the_buffer_is_not_crossed():
+    s = make(wall_with_gap(1000.0, 9.9))
+    with pytest.raises(PlanningError, match="no collision-free path"):
+        plan_path(s, NO_CACHE)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_plans_the_grid_finds_never_look_for_passages(seed, monkeypatch):
+    def refuse(*args):
+        raise AssertionError("searched for narrow passages")
+
+    monkeypatch.setattr(planner, "_route_via_passages", refuse)
+    s = random_scenario(seed)
+    assert_valid(s, plan_path(s, NO_CACHE))
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_random_narrow_slots_are_crossed(seed):
+    # Small airspaces, any buffer, a slot (vertical, or horizontal) from just over twice the
+    # buffer to about as wide as the finest grid resolves, in a wall across the airspace.
+    rng = np.random.default_rng(seed)
+    side, height = 300.0, float(rng.choice([60.0, 200.0]))
+    buffer = float(rng.uniform(0.0, 8.0))
+    width = float(rng.uniform(2.0 * buffer + 0.6, 2.0 * buffer + 6.0))
+    y0, thick = float(rng.uniform(90.0, 180.0)), float(rng.uniform(1.0, 40.0))
+    if seed % 2:
+        at = float(rng.uniform(0.2, 0.8)) * side
+        wall = [Box(min=(0.0, y0, 0.0), max=(at, y0 + thick, height)),
+                Box(min=(at + width, y0, 0.0), max=(side, y0 + thick, height))]
+    else:
+        at = float(rng.uniform(buffer + 1.0, height - width - buffer - 1.0))
+        wall = [Box(min=(0.0, y0, 0.0), max=(side, y0 + thick, at)),
+                Box(min=(0.0, y0, at + width), max=(side, y0 + thick, height))]
+    s = Scenario(name=f"slot-{seed}", bounds=((0.0, side), (0.0, side), (0.0, height)),
+                 start=(1.0, 1.0, height / 2), goal=(side - 1.0, side - 1.0, height / 2),
+                 buffer=buffer, obstacles=tuple(wall))
+    assert_valid(s, plan_path(s, NO_CACHE))
+
+
+def random_obstacle(rng: np.random.Generator) -> Obstacle:
+    centre = rng.uniform(-50.0, 50.0, size=3)
+    size = rng.uniform(0.5, 40.0, size=3)
+    if rng.random() < 0.5:
+        return Cylinder(center=(float(centre[0]), float(centre[1])), radius=float(size[0]),
+                        z=(float(centre[2]), float(centre[2] + size[2])))
+    return Box(min=tuple(centre.tolist()), max=tuple((centre + size).tolist()))
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_nearest_points_of_two_obstacles(seed):
+    rng = np.random.default_rng(seed)
+    a, b = random_obstacle(rng), random_obstacle(rng)
+    field_a, field_b = ObstacleField([a]), ObstacleField([b])
+    pa, pb = planner._nearest_points(a, b)
+    assume_apart = field_b.signed_distance(pa[None])[0]
+    if assume_apart <= 0:  # overlapping: nothing to check
+        return
+    np.testing.assert_allclose(field_a.signed_distance(pa[None]), 0.0, atol=1e-6)
+    np.testing.assert_allclose(field_b.signed_distance(pb[None]), 0.0, atol=1e-6)
+    # No point of a's surface is nearer to b (sampled densely on a's bounding box, projected).
+    lo, hi = planner._obstacle_aabb(a)
+    samples = lo + rng.random((20000, 3)) * (hi - lo)
+    surface = np.array([planner._project(a, q + 1e3 * (q - 0.5 * (lo + hi))) for q in samples])
+    gap = np.linalg.norm(pb - pa)
+    assert field_b.signed_distance(surface).min() >= gap - 1e-6
 
 
 def test_enclosed_start_raises():
