@@ -27,13 +27,15 @@ decided before any cache is consulted. Otherwise the planner works in six steps:
    Unsafe edges are stored as bits per cell.
 3. **Search.** A* over free cells and safe edges, 26-connected, edge cost = Euclidean length
    (m), Euclidean heuristic (consistent, so the path is a shortest one on the grid graph), ties
-   broken by smaller heuristic, then smaller flat cell index. The exact start and goal are
-   linked to free cells within ``connect_radius_cells`` pitches by segments checked the same
-   way (against all obstacles). When no resolution gives a path and the start or goal lies
-   within ``margin_m + edge_check_m`` of the buffer (from a point on it no such segment can
-   be certified, nor from one a millimetre outside, in general), the search is repeated with
-   that point first stepping straight out from its nearest obstacle to that clearance, along a
-   segment that keeps the buffer by convexity (:func:`_escape`).
+   broken by smaller heuristic, then smaller flat cell index; compiled, on a binary heap (the
+   keys are distinct, so the order and the path are those of any priority queue). The exact
+   start and goal are linked to free cells within ``connect_radius_cells`` pitches by
+   segments checked the same way (against all obstacles). When no resolution gives a path
+   and the start or goal lies within ``margin_m + edge_check_m`` of the buffer (from a point
+   on it no such segment can be certified, nor from one a millimetre outside, in general),
+   the search is repeated with that point first stepping straight out from its nearest
+   obstacle to that clearance, along a segment that keeps the buffer by convexity
+   (:func:`_escape`).
 4. **Retry.** With no path at ``resolution_m``, the search is repeated at half the pitch, down
    to ``min_resolution_m``.
 5. **Narrow passages.** Still without a path, the pitches are tried again with the grid's
@@ -70,6 +72,7 @@ from pathlib import Path
 
 import numpy as np
 import scipy.ndimage
+from numba import njit
 
 from uav_spline_env.io import obstacle_to_dict, write_bytes_atomic
 from uav_spline_env.world import Box, Cylinder, Obstacle, ObstacleField, Scenario
@@ -684,67 +687,135 @@ def _astar(
     -------
     list of int or None
         Flat cell indices from the first to the last cell of the path, or ``None``.
+
+    Notes
+    -----
+    The search runs compiled (:func:`_astar_kernel`). Its queue keys ``(f, h, cell)`` are all
+    distinct (a cell is queued again only with a smaller ``g``), so any priority queue pops
+    them in the same order: the expansion order, and the path, are fixed by the keys alone.
     """
     _, sy, sz = grid.shape
     syz = sy * sz
-    pitch = grid.pitch
-    steps = [
-        (di * syz + dj * sz + dk, pitch * math.sqrt(di * di + dj * dj + dk * dk), 1 << n)
-        for n, (di, dj, dk) in enumerate(_STEPS)
-    ]
+    offsets = np.array([di * syz + dj * sz + dk for di, dj, dk in _STEPS], dtype=np.int64)
+    lengths = np.array([grid.pitch * math.sqrt(di * di + dj * dj + dk * dk)
+                        for di, dj, dk in _STEPS])
     hx = (grid.axes[0] - goal[0])[:, None, None] ** 2
     hy = (grid.axes[1] - goal[1])[None, :, None] ** 2
     hz = (grid.axes[2] - goal[2])[None, None, :] ** 2
-    heur = memoryview(np.sqrt(hx + hy + hz).ravel())
-    blocked = memoryview(grid.blocked)
-    # 1 = free and not yet expanded; 0 = blocked, border or expanded.
-    state = bytearray(grid.free.tobytes())
-    sentinel = -1
-    inf = math.inf
-    g = [inf] * len(state)
-    parent: dict[int, int] = {}
-    heap: list[tuple[float, float, int]] = []
-    for cell in sorted(start_links):
-        g[cell] = start_links[cell]
-        parent[cell] = sentinel
-        heap.append((g[cell] + heur[cell], heur[cell], cell))
-    heapq.heapify(heap)
-    push, pop = heapq.heappush, heapq.heappop
-    best_goal = inf
-    goal_parent = sentinel
+    heur = np.sqrt(hx + hy + hz).ravel()
+    starts = np.array(sorted(start_links), dtype=np.int64)
+    goals = np.array(sorted(goal_links), dtype=np.int64)
+    path, expanded = _astar_kernel(
+        grid.free, grid.blocked, heur, offsets, lengths,
+        starts, np.array([start_links[c] for c in starts.tolist()], dtype=float),
+        goals, np.array([goal_links[c] for c in goals.tolist()], dtype=float),
+    )
+    logger.debug("A* expanded %d cells%s", expanded, "" if path.size else ", no path")
+    return path.tolist() if path.size else None
+
+
+@njit(cache=True, inline="always")
+def _before(keys, i, f, h, c):
+    """Whether queue entry ``i`` (a row ``(f, h, cell)`` of ``keys``) orders before key
+    ``(f, h, c)``, lexicographically."""
+    if keys[i, 0] != f:
+        return keys[i, 0] < f
+    if keys[i, 1] != h:
+        return keys[i, 1] < h
+    return keys[i, 2] < c
+
+
+@njit(cache=True, inline="always")
+def _heap_push(keys, size, f, h, c):
+    """Queue key ``(f, h, c)`` on the binary heap in the first ``size`` rows of ``keys``
+    ``(capacity, 3)``; returns ``keys`` (doubled when full) and the new size."""
+    if size == keys.shape[0]:
+        keys = np.concatenate((keys, np.empty_like(keys)))
+    k = size
+    while k > 0:
+        up = (k - 1) // 2
+        if _before(keys, up, f, h, c):
+            break
+        keys[k] = keys[up]
+        k = up
+    keys[k, 0], keys[k, 1], keys[k, 2] = f, h, c
+    return keys, size + 1
+
+
+@njit(cache=True, inline="always")
+def _heap_pop(keys, size):
+    """Remove the least key of the heap; returns its cell and the new size."""
+    top = np.int64(keys[0, 2])
+    size -= 1
+    f, h, c = keys[size, 0], keys[size, 1], keys[size, 2]
+    k = 0
+    while True:
+        child = 2 * k + 1
+        if child >= size:
+            break
+        if child + 1 < size and not _before(keys, child, keys[child + 1, 0],
+                                            keys[child + 1, 1], keys[child + 1, 2]):
+            child += 1
+        if not _before(keys, child, f, h, c):
+            break
+        keys[k] = keys[child]
+        k = child
+    keys[k, 0], keys[k, 1], keys[k, 2] = f, h, c
+    return top, size
+
+
+@njit(cache=True)
+def _astar_kernel(free, blocked, heur, offsets, lengths, starts, start_g, goals, goal_len):
+    """The search of :func:`_astar` on flat arrays: ``(path cells (k,) int64, expanded)``,
+    an empty path when there is none. The queue's rows are ``(f, h, cell)``, the cell as a
+    float (exact below 2**53); cell ``-1`` is the goal, queued at ``g + link`` when a
+    goal-linked cell (``goals``, sorted) is expanded."""
+    state = free.astype(np.uint8)  # 1 = free and not yet expanded
+    g = np.full(free.size, np.inf)
+    parent = np.full(free.size, -1, dtype=np.int64)
+    keys = np.empty((1024, 3))
+    size = 0
+    for s in range(starts.size):
+        cell = starts[s]
+        g[cell] = start_g[s]
+        keys, size = _heap_push(keys, size, g[cell] + heur[cell], heur[cell], float(cell))
+    best_goal = np.inf
+    goal_parent = -1
     expanded = 0
-    while heap:
-        _, _, u = pop(heap)
-        if u == sentinel:
-            path = [goal_parent]
-            while parent[path[-1]] != sentinel:
-                path.append(parent[path[-1]])
-            path.reverse()
-            logger.debug("A* expanded %d cells", expanded)
-            return path
+    while size:
+        u, size = _heap_pop(keys, size)
+        if u == -1:
+            count, c = 1, goal_parent
+            while parent[c] != -1:
+                c = parent[c]
+                count += 1
+            path = np.empty(count, dtype=np.int64)
+            c = goal_parent
+            for m in range(count - 1, -1, -1):
+                path[m] = c
+                c = parent[c]
+            return path, expanded
         if not state[u]:
             continue
         state[u] = 0
         expanded += 1
         gu = g[u]
-        link = goal_links.get(u)
-        if link is not None and gu + link < best_goal:
-            best_goal = gu + link
+        at = np.searchsorted(goals, u)
+        if at < goals.size and goals[at] == u and gu + goal_len[at] < best_goal:
+            best_goal = gu + goal_len[at]
             goal_parent = u
-            push(heap, (best_goal, 0.0, sentinel))
+            keys, size = _heap_push(keys, size, best_goal, 0.0, -1.0)
         bits = blocked[u]
-        for off, step, bit in steps:
-            v = u + off
-            if not state[v] or bits & bit:
+        for d in range(offsets.size):
+            v = u + offsets[d]
+            if not state[v] or (bits >> d) & 1:
                 continue
-            gv = gu + step
+            gv = gu + lengths[d]
             if gv < g[v]:
                 g[v] = gv
                 parent[v] = u
-                hv = heur[v]
-                push(heap, (gv + hv, hv, v))
-    logger.debug("A* expanded %d cells, no path", expanded)
-    return None
+                keys, size = _heap_push(keys, size, gv + heur[v], heur[v], float(v))
+    return np.empty(0, dtype=np.int64), expanded
 
 
 def _maybe_connected(

@@ -562,6 +562,68 @@ def test_config_validation():
         PlannerConfig(margin_m=-1.0)
 
 
+def heapq_astar(grid, goal, start_links, goal_links):
+    """The grid search written plainly (heapq, dicts): the reference for the compiled one."""
+    import heapq
+    import math
+
+    _, sy, sz = grid.shape
+    steps = [(di * sy * sz + dj * sz + dk, grid.pitch * math.sqrt(di * di + dj * dj + dk * dk), n)
+             for n, (di, dj, dk) in enumerate(planner._STEPS)]
+    pts = grid.coords(np.arange(grid.free.size))
+    heur = np.sqrt(((pts - goal) ** 2).sum(axis=-1))
+    g, parent, done = dict(start_links), dict.fromkeys(start_links, -1), set()
+    heap = [(g[c] + heur[c], heur[c], c) for c in start_links]
+    heapq.heapify(heap)
+    best, last = math.inf, -1
+    while heap:
+        _, _, u = heapq.heappop(heap)
+        if u == -1:
+            path = [last]
+            while parent[path[-1]] != -1:
+                path.append(parent[path[-1]])
+            return path[::-1]
+        if u in done:
+            continue
+        done.add(u)
+        if u in goal_links and g[u] + goal_links[u] < best:
+            best, last = g[u] + goal_links[u], u
+            heapq.heappush(heap, (best, 0.0, -1))
+        for off, step, n in steps:
+            v = u + off
+            if not grid.free[v] or v in done or grid.blocked[u] >> n & 1:
+                continue
+            if g[u] + step < g.get(v, math.inf):
+                g[v], parent[v] = g[u] + step, u
+                heapq.heappush(heap, (g[v] + heur[v], heur[v], v))
+    return None
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_the_compiled_search_returns_the_plain_searchs_path(seed):
+    # Random free cells and unsafe edges, start and goal links at opposite ends: long paths
+    # with many equal-length rivals, so any change in the queue's order shows.
+    rng = np.random.default_rng(seed)
+    n = (int(rng.integers(8, 25)), int(rng.integers(3, 15)), int(rng.integers(1, 10)))
+    shape = tuple(m + 2 for m in n)
+    pitch = float(rng.choice([1.0, 5.0, 20.0]))
+    axes = tuple(pitch * np.arange(-1, m + 1, dtype=float) for m in n)
+    free = np.zeros(shape, dtype=bool)
+    free[1:-1, 1:-1, 1:-1] = rng.random(n) < rng.uniform(0.6, 1.0)
+    blocked = (rng.random(shape) < 0.2) * rng.integers(0, 2**26, size=shape)
+    grid = planner._Grid(pitch, axes, shape, np.zeros(free.size), free.ravel(),
+                         blocked.astype(np.uint32).ravel())
+    x = np.arange(free.size) // (shape[1] * shape[2])
+    first, last = (np.flatnonzero(grid.free & (x == i)) for i in (1, n[0]))
+    if not (first.size and last.size):
+        return
+    start_links = {int(c): float(rng.uniform(0, pitch)) for c in rng.choice(first, 3)}
+    goal_links = {int(c): float(rng.uniform(0, pitch)) for c in rng.choice(last, 3)}
+    goal = grid.coords(np.array([next(iter(goal_links))]))[0] + rng.uniform(0, pitch, 3)
+    path = planner._astar(grid, goal, start_links, goal_links)
+    assert path == heapq_astar(grid, goal, start_links, goal_links)
+
+
 def test_edge_classification_against_dense_sampling():
     """Every edge between free cells is blocked iff it really comes closer than the buffer.
 
