@@ -39,11 +39,13 @@ decided before any cache is consulted. Otherwise the planner works in six steps:
 4. **Retry.** With no path at ``resolution_m``, the search is repeated at half the pitch, down
    to ``min_resolution_m``.
 5. **Narrow passages.** Still without a path, the pitches are tried again with the grid's
-   free components joined through gaps between two obstacles that may hold no free cell
-   (``2 * buffer < gap < 2 * (buffer + margin_m + pitch)``): a straight segment through the
-   middle of the gap, along each of the two axes most nearly perpendicular to it, out to
-   where the clearance reaches ``buffer + margin_m + pitch``, checked exactly like an edge
-   (:func:`_passages`). A shortest route over such segments and the grid is searched
+   components (over safe edges) joined through gaps that may hold no free cell: between two
+   obstacles (``2 * buffer < gap < 2 * (buffer + margin_m + pitch)``) or between an obstacle
+   and a wall of the airspace (``buffer < gap < buffer + margin_m + pitch``). Each is
+   crossed by a straight segment through its middle (or across its facing region, where a
+   third obstacle plugs the middle), along each of the two axes most nearly perpendicular to
+   it, out to where the clearance reaches ``buffer + margin_m + pitch``, checked exactly like
+   an edge (:func:`_passages`). A shortest route over such segments and the grid is searched
    (:func:`_route_via_passages`); then :class:`PlanningError` is raised.
 6. **Waypoints.** Intermediate collinear grid vertices are removed (direction changes are
    kept; no line-of-sight shortcutting, no smoothing), then segments longer than
@@ -71,7 +73,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import scipy.ndimage
 from numba import njit
 
 from uav_spline_env.io import obstacle_to_dict, write_bytes_atomic
@@ -666,6 +667,44 @@ def _endpoint_links(
     return {int(f): float(d) for f, d, good in zip(flat, dist, ok, strict=True) if good}
 
 
+def _step_offsets(grid: _Grid) -> np.ndarray:
+    """Flat-index offsets of the 26 neighbours, in :data:`_STEPS` order, ``(26,)`` int64."""
+    _, sy, sz = grid.shape
+    return np.array([(di * sy + dj) * sz + dk for di, dj, dk in _STEPS], dtype=np.int64)
+
+
+def _components(grid: _Grid) -> np.ndarray:
+    """Labels ``(N,)`` of the free cells' components over safe edges (0 on other cells): two
+    cells share a label exactly when a grid path joins them."""
+    return _components_kernel(grid.free, grid.blocked, _step_offsets(grid))
+
+
+@njit(cache=True)
+def _components_kernel(free, blocked, offsets):
+    """Breadth-first labelling of :func:`_components` (the blocked bits are symmetric)."""
+    labels = np.zeros(free.size, dtype=np.int32)
+    queue = np.empty(free.size, dtype=np.int32)
+    current = 0
+    for seed in range(free.size):
+        if not free[seed] or labels[seed]:
+            continue
+        current += 1
+        labels[seed] = current
+        queue[0] = seed
+        head, tail = 0, 1
+        while head < tail:
+            u = queue[head]
+            head += 1
+            bits = blocked[u]
+            for d in range(offsets.size):
+                v = u + offsets[d]
+                if free[v] and not labels[v] and not (bits >> d) & 1:
+                    labels[v] = current
+                    queue[tail] = v
+                    tail += 1
+    return labels
+
+
 def _astar(
     grid: _Grid,
     goal: np.ndarray,
@@ -694,9 +733,7 @@ def _astar(
     distinct (a cell is queued again only with a smaller ``g``), so any priority queue pops
     them in the same order: the expansion order, and the path, are fixed by the keys alone.
     """
-    _, sy, sz = grid.shape
-    syz = sy * sz
-    offsets = np.array([di * syz + dj * sz + dk for di, dj, dk in _STEPS], dtype=np.int64)
+    offsets = _step_offsets(grid)
     lengths = np.array([grid.pitch * math.sqrt(di * di + dj * dj + dk * dk)
                         for di, dj, dk in _STEPS])
     hx = (grid.axes[0] - goal[0])[:, None, None] ** 2
@@ -821,15 +858,12 @@ def _astar_kernel(free, blocked, heur, offsets, lengths, starts, start_g, goals,
 def _maybe_connected(
     grid: _Grid, start_links: dict[int, float], goal_links: dict[int, float]
 ) -> bool:
-    """False when no start cell shares a 26-connected free component with a goal cell.
-
-    A cheap necessary condition (the safe edges are a subset of the adjacencies), so a hopeless
-    search at this resolution is skipped without expanding the whole reachable region.
-    """
-    labels, _ = scipy.ndimage.label(grid.free.reshape(grid.shape), structure=np.ones((3, 3, 3)))
-    flat = labels.ravel()
-    start_labels = {int(flat[c]) for c in start_links}
-    return any(int(flat[c]) in start_labels for c in goal_links)
+    """Whether a start cell shares a component (:func:`_components`) with a goal cell: a
+    hopeless search at this resolution is skipped without expanding the whole reachable
+    region (the search finds a path exactly when this holds)."""
+    labels = _components(grid)
+    start_labels = {int(labels[c]) for c in start_links}
+    return any(int(labels[c]) in start_labels for c in goal_links)
 
 
 def _thin(grid: _Grid, path: list[int]) -> np.ndarray:
@@ -965,59 +999,120 @@ def _nearest_points(a: Obstacle, b: Obstacle) -> tuple[np.ndarray, np.ndarray]:
     return pa, _project(b, pa)
 
 
+#: Where across a gap's facing region a crossing is tried, after its middle (fractions of the
+#: region's extent): a third obstacle may plug the middle of a slot, a lintel top a door.
+_CROSSING_OFFSETS = (0.25, 0.75, 0.1, 0.9)
+
+
 def _passages(
     scenario: Scenario, threshold: float, pitch: float, min_len: float
 ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Straight segments through gaps between two obstacles that a grid at ``pitch`` may not
-    resolve.
+    """Straight segments through gaps that a grid at ``pitch`` may not resolve: between two
+    obstacles, or between an obstacle and a wall of the airspace.
 
-    A gap whose nearest points lie ``g`` apart, ``2 * buffer < g < 2 * (threshold + pitch)``,
-    may hold no free cell. Through its middle, a line runs along each of the two coordinate
-    axes most nearly perpendicular to the gap, both ways, to the first point (a quarter
-    pitch apart) inside the airspace with clearance ``>= threshold + pitch``: a free cell lies
-    within ``sqrt(3) / 2`` pitch of it, linked by a segment that keeps ``threshold + pitch / 8``
-    (1-Lipschitz). The segments between those two points that keep ``buffer`` from every
-    obstacle (:func:`_segments_safe`) are returned, in obstacle order, as ``(end, end)``.
+    A gap between two obstacles whose nearest points lie ``g`` apart,
+    ``2 * buffer < g < 2 * (threshold + pitch)``, may hold no free cell; so may one of
+    ``buffer < g < threshold + pitch`` between an obstacle and the airspace's wall (the track
+    may run along the wall; the grid's cells lie inside it). Through its middle (on the
+    wall), a line runs along each of the two coordinate axes most nearly perpendicular to the
+    gap, both ways, to the first point (a quarter pitch apart) inside the airspace with
+    clearance ``>= threshold + pitch``, from which free cells are in reach (1-Lipschitz). The
+    first such segment that keeps ``buffer`` from every obstacle (:func:`_segments_safe`) is
+    kept, trying the middle of the gap and then points across its facing region (the two
+    bounding boxes' overlap, or the obstacle's footprint on the wall;
+    :data:`_CROSSING_OFFSETS`). Returned in obstacle order, as ``(end, end)``.
     """
-    field = scenario.field
-    lo, hi = scenario.bounds_array.T
     obstacles = scenario.obstacles
-    boxes = [_obstacle_aabb(o) for o in obstacles]
+    aabbs = [_obstacle_aabb(o) for o in obstacles]
+    box_lo = np.array([a[0] for a in aabbs]).reshape(-1, 3)
+    box_hi = np.array([a[1] for a in aabbs]).reshape(-1, 3)
+    bounds = scenario.bounds_array
     widest = 2.0 * (threshold + pitch)
-    exit_level = threshold + pitch
-    step = 0.25 * pitch
+    gaps = []  # (centre, unit normal, facing region lo / hi, both ends' bounding box lo / hi)
+    for i in range(len(obstacles)):
+        # Bounding boxes at least as near as the widest gap (their distance is a lower bound).
+        sep = np.maximum(np.maximum(box_lo[i + 1:] - box_hi[i], box_lo[i] - box_hi[i + 1:]), 0.0)
+        for j in i + 1 + np.flatnonzero((sep * sep).sum(axis=1) < widest * widest):
+            pa, pb = _nearest_points(obstacles[i], obstacles[j])
+            gap = float(np.linalg.norm(pb - pa))
+            if 2.0 * (scenario.buffer + _EPS) < gap < widest:
+                face_lo = np.maximum(box_lo[i], box_lo[j])
+                face_hi = np.minimum(box_hi[i], box_hi[j])
+                gaps.append((0.5 * (pa + pb), (pb - pa) / gap, face_lo, face_hi,
+                             np.minimum(box_lo[i], box_lo[j]), np.maximum(box_hi[i], box_hi[j])))
+        for axis, side in itertools.product(range(3), (0, 1)):
+            # The wall's distance from an axis-aligned box or a vertical cylinder is its
+            # bounding box's.
+            wall = bounds[axis, side]
+            gap = box_lo[i, axis] - wall if side == 0 else wall - box_hi[i, axis]
+            if scenario.buffer + _EPS < gap < 0.5 * widest:
+                face_lo, face_hi = box_lo[i].copy(), box_hi[i].copy()
+                face_lo[axis] = face_hi[axis] = wall
+                normal = np.eye(3)[axis] * (1.0 if side == 0 else -1.0)
+                gaps.append((0.5 * (face_lo + face_hi), normal, face_lo, face_hi,
+                             np.minimum(box_lo[i], face_lo), np.maximum(box_hi[i], face_hi)))
     out = []
-    for i, j in itertools.combinations(range(len(obstacles)), 2):
-        (lo_i, hi_i), (lo_j, hi_j) = boxes[i], boxes[j]
-        if np.linalg.norm(np.maximum(np.maximum(lo_j - hi_i, lo_i - hi_j), 0.0)) >= widest:
-            continue  # their bounding boxes are farther apart: so are they
-        pa, pb = _nearest_points(obstacles[i], obstacles[j])
-        gap = float(np.linalg.norm(pb - pa))
-        if not 2.0 * (scenario.buffer + _EPS) < gap < widest:
-            continue
-        centre, normal = 0.5 * (pa + pb), (pb - pa) / gap
-        reach = float(np.linalg.norm(np.maximum(hi_i, hi_j) - np.minimum(lo_i, lo_j)))
-        s = step * np.arange(1, int(math.ceil((reach + exit_level) / step)) + 1)
-        for axis in np.argsort(np.abs(normal), kind="stable")[:2]:
-            d = np.eye(3)[axis] - normal[axis] * normal
-            d /= np.linalg.norm(d)
+    for gap in gaps:
+        out += _crossings(scenario, (box_lo, box_hi), *gap, threshold, pitch, min_len)
+    return out
+
+
+def _crossings(
+    scenario: Scenario,
+    aabbs: tuple[np.ndarray, np.ndarray],
+    centre: np.ndarray,
+    normal: np.ndarray,
+    face_lo: np.ndarray,
+    face_hi: np.ndarray,
+    union_lo: np.ndarray,
+    union_hi: np.ndarray,
+    threshold: float,
+    pitch: float,
+    min_len: float,
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The certified crossings of one gap (see :func:`_passages`): at most one per direction."""
+    box_lo, box_hi = aabbs
+    lo, hi = scenario.bounds_array.T
+    exit_level, step = threshold + pitch, 0.25 * pitch
+    reach = float(np.linalg.norm(union_hi - union_lo)) + exit_level
+    s = step * np.arange(1, int(math.ceil(reach / step)) + 1)
+    # Only obstacles that may come within exit_level of the lines matter to the march.
+    far = np.maximum(np.maximum(box_lo - union_hi, union_lo - box_hi), 0.0)
+    near = np.flatnonzero((far * far).sum(axis=1) < (reach + exit_level) ** 2)
+    local = ObstacleField([scenario.obstacles[k] for k in near])
+    # The facing region, flat (the centre's coordinate) where the bounding boxes do not overlap.
+    empty = face_lo > face_hi
+    face_lo, face_hi = np.where(empty, centre, face_lo), np.where(empty, centre, face_hi)
+    out = []
+    for axis in np.argsort(np.abs(normal), kind="stable")[:2]:
+        d = np.eye(3)[axis] - normal[axis] * normal
+        d /= np.linalg.norm(d)
+        across = np.cross(normal, d)
+        ends_lo = np.minimum(across * (face_lo - centre), across * (face_hi - centre)).sum()
+        ends_hi = np.maximum(across * (face_lo - centre), across * (face_hi - centre)).sum()
+        ts = np.array([0.0, *(ends_lo + f * (ends_hi - ends_lo) for f in _CROSSING_OFFSETS)])
+        # Every offset's line, both ways from its middle, in one batch: (offset, way, s, 3).
+        pts = (centre + ts[:, None, None, None] * across
+               + np.array([-1.0, 1.0])[None, :, None, None] * s[None, None, :, None] * d)
+        inside = np.all((pts >= lo) & (pts <= hi), axis=-1)
+        clear = local.signed_distance(pts)
+        for k in range(len(ts)):
             ends = []
-            for sign in (-1.0, 1.0):
-                pts = centre + sign * s[:, None] * d
-                inside = np.all((pts >= lo) & (pts <= hi), axis=1)
-                clear = field.signed_distance(pts)
+            for way in range(2):
                 # The first point out of the gap, before the line leaves the airspace or
                 # meets an obstacle.
-                stop = np.flatnonzero(~inside | (clear < scenario.buffer))
-                good = np.flatnonzero(inside & (clear >= exit_level))
+                stop = np.flatnonzero(~inside[k, way] | (clear[k, way] < scenario.buffer))
+                good = np.flatnonzero(inside[k, way] & (clear[k, way] >= exit_level))
                 good = good[good < (stop[0] if stop.size else len(s))]
                 if good.size:
-                    ends.append((pts[good[0]], float(clear[good[0]])))
+                    ends.append((pts[k, way, good[0]], clear[k, way, good[0]]))
             if len(ends) == 2:
                 (e0, c0), (e1, c1) = ends
-                if _segments_safe(field, e0[None], e1[None], np.array([c0]), np.array([c1]),
+                # Against the nearby obstacles alone: the others keep exit_level from the line.
+                if _segments_safe(local, e0[None], e1[None], np.array([c0]), np.array([c1]),
                                   scenario.buffer, min_len)[0]:
                     out.append((e0, e1))
+                    break
     return out
 
 
@@ -1034,15 +1129,14 @@ def _route_via_passages(
     passages of :func:`_passages`, or ``None``.
 
     The points are ``a``, ``b`` and the ends of every passage whose ends link to free cells
-    of two different free components (26-connected). Dijkstra finds the shortest route over
+    of two different components (:func:`_components`). Dijkstra finds the shortest route over
     them: a passage costs its length, two points that link into a common component cost their
-    distance (a lower bound of the grid path between them). Each such leg is then searched by
-    A*; a leg it cannot find is dropped and the route searched again.
+    distance (a lower bound of the grid path between them: the route is the shortest by those
+    bounds). Each such leg is then searched by A*, which finds it (the component joins them).
     """
     threshold = scenario.buffer + config.margin_m
     min_len, radius = config.edge_check_m, config.connect_radius_cells
-    labels, _ = scipy.ndimage.label(grid.free.reshape(grid.shape), structure=np.ones((3, 3, 3)))
-    labels = labels.ravel()
+    labels = _components(grid)
     component = [{int(labels[c]) for c in a_links}, {int(labels[c]) for c in b_links}]
     points, links, across = [a, b], [a_links, b_links], {}
     for ends in _passages(scenario, threshold, grid.pitch, min_len):
@@ -1060,41 +1154,33 @@ def _route_via_passages(
     near = [[v for v in range(n) if v != u and (across.get(u) == v or component[u] & component[v])]
             for u in range(n)]
     cost = np.linalg.norm(np.asarray(points)[:, None] - np.asarray(points)[None], axis=-1)
-    legs: dict[tuple[int, int], list[int] | None] = {}
-    while True:
-        dist, prev = [math.inf] * n, [-1] * n
-        dist[0] = 0.0
-        heap = [(0.0, 0)]
-        while heap:
-            d, u = heapq.heappop(heap)
-            if d > dist[u] or u == 1:
-                continue
-            for v in near[u]:
-                if legs.get((u, v), ()) is not None and d + cost[u, v] < dist[v]:
-                    dist[v], prev[v] = d + cost[u, v], u
-                    heapq.heappush(heap, (dist[v], v))
-        if math.isinf(dist[1]):
-            return None
-        route = [1]
-        while route[-1] != 0:
-            route.append(prev[route[-1]])
-        route.reverse()
-        chain, found = [], True
-        for u, v in itertools.pairwise(route):
-            if across.get(u) != v:
-                if (u, v) not in legs:
-                    path = _astar(grid, points[v], links[u], links[v])
-                    legs[(u, v)], legs[(v, u)] = path, None if path is None else path[::-1]
-                if legs[(u, v)] is None:
-                    found = False
-                    break
-                chain.append(_thin(grid, legs[(u, v)]))
-            if v != 1:
-                chain.append(points[v][None])
-        if found:
-            crossed = sum(across.get(u) == v for u, v in itertools.pairwise(route))
-            logger.debug("route through %d narrow passages", crossed)
-            return np.concatenate(chain, axis=0)
+    dist, prev = [math.inf] * n, [-1] * n
+    dist[0] = 0.0
+    heap = [(0.0, 0)]
+    while heap:
+        d, u = heapq.heappop(heap)
+        if d > dist[u] or u == 1:
+            continue
+        for v in near[u]:
+            if d + cost[u, v] < dist[v]:
+                dist[v], prev[v] = d + cost[u, v], u
+                heapq.heappush(heap, (dist[v], v))
+    if math.isinf(dist[1]):
+        return None
+    route = [1]
+    while route[-1] != 0:
+        route.append(prev[route[-1]])
+    route.reverse()
+    chain = []
+    for u, v in itertools.pairwise(route):
+        if across.get(u) != v:
+            # Within one component: A* finds a path (the components are its graph's).
+            chain.append(_thin(grid, _astar(grid, points[v], links[u], links[v])))
+        if v != 1:
+            chain.append(points[v][None])
+    logger.debug("route through %d narrow passages",
+                 sum(across.get(u) == v for u, v in itertools.pairwise(route)))
+    return np.concatenate(chain, axis=0)
 
 
 def _n_cells(scenario: Scenario, pitch: float) -> int:
@@ -1262,7 +1348,7 @@ def _plan_uncached(scenario: Scenario, config: PlannerConfig, ends: Endpoints) -
     raise PlanningError(
         f"{scenario.name}: no collision-free path from start to goal at resolution "
         f"{tried[0]:g} m "
-        f"(retried down to {tried[-1]:g} m, and through narrow gaps between two obstacles): "
+        f"(retried down to {tried[-1]:g} m, and through narrow gaps): "
         f"start or goal enclosed, or every way out narrower than about "
         f"2 x (buffer + margin) + pitch = {gap:g} m along more than a straight slot (give the "
         "raw track as waypoints, or plan with a finer PlannerConfig.min_resolution_m)"

@@ -229,6 +229,14 @@ NARROW = {
         Cylinder(center=(990.0, 910.0), radius=20.0, z=(0.0, 500.0)),
         Cylinder(center=(1042.0, 910.0), radius=20.0, z=(0.0, 500.0))],
     "two walls": wall_with_gap(500.0, 12.0) + wall_with_gap(1500.0, 12.0, y0=1300.0),
+    # The slot's middle plugged by a block, a door under a lintel: crossed off the middle.
+    "plugged slot": wall_with_gap(1000.0, 12.0) + [Box(min=(990.0, 890.0, 200.0),
+                                                       max=(1022.0, 930.0, 300.0))],
+    "door": wall_with_gap(1000.0, 12.0) + [Box(min=(990.0, 890.0, 60.0),
+                                               max=(1022.0, 930.0, 500.0))],
+    # A 7 m gap between a wall and the floor: the track runs along the floor.
+    "under a wall": [Box(min=(0.0, 900.0, 7.0), max=(2000.0, 920.0, 500.0))],
+    "beside a wall": [Box(min=(0.0, 900.0, 0.0), max=(1993.0, 920.0, 500.0))],
 }
 
 
@@ -243,6 +251,15 @@ def test_a_gap_narrower_than_the_grid_is_crossed_by_one_segment(name, caplog, mo
     monkeypatch.setattr(planner, "_route_via_passages", lambda *args: None)
     with pytest.raises(PlanningError, match="no collision-free path"):
         plan_path(s, NO_CACHE)
+
+
+def test_a_slot_in_a_thin_wall_is_crossed_on_a_coarse_grid():
+    # At 20 m, free cells on the two faces of a 1 m wall touch diagonally, though no safe edge
+    # crosses it: the two sides are still two components, joined only by the slot.
+    s = make(wall_with_gap(1000.0, 12.0, thickness=1.0))
+    path = plan_path(s, PlannerConfig(use_cache=False, min_resolution_m=20.0))
+    assert_valid(s, path)
+    np.testing.assert_allclose(crossings(path, 900.5), 1006.0, atol=1e-9)
 
 
 def test_the_passage_runs_through_the_middle_of_the_slot():
