@@ -676,6 +676,8 @@ def _step_offsets(grid: _Grid) -> np.ndarray:
 def _components(grid: _Grid) -> np.ndarray:
     """Labels ``(N,)`` of the free cells' components over safe edges (0 on other cells): two
     cells share a label exactly when a grid path joins them."""
+    if grid.free.size >= 2**31:  # the kernel's int32 queue (max_cells keeps far below)
+        raise ValueError(f"a grid of {grid.free.size} cells is too large to label")
     return _components_kernel(grid.free, grid.blocked, _step_offsets(grid))
 
 
@@ -855,7 +857,7 @@ def _astar_kernel(free, blocked, heur, offsets, lengths, starts, start_g, goals,
     return np.empty(0, dtype=np.int64), expanded
 
 
-def _maybe_connected(
+def _connected(
     grid: _Grid, start_links: dict[int, float], goal_links: dict[int, float]
 ) -> bool:
     """Whether a start cell shares a component (:func:`_components`) with a goal cell: a
@@ -1004,11 +1006,13 @@ def _nearest_points(a: Obstacle, b: Obstacle) -> tuple[np.ndarray, np.ndarray]:
 _CROSSING_OFFSETS = (0.25, 0.75, 0.1, 0.9)
 
 
-def _passages(
-    scenario: Scenario, threshold: float, pitch: float, min_len: float
-) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Straight segments through gaps that a grid at ``pitch`` may not resolve: between two
-    obstacles, or between an obstacle and a wall of the airspace.
+#: A gap: its middle, unit normal, facing region (lo, hi) and both sides' bounding box (lo, hi).
+Gap = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _gaps(scenario: Scenario, threshold: float, pitch: float) -> list[Gap]:
+    """Gaps that a grid at ``pitch`` may not resolve: between two obstacles, or between an
+    obstacle and a wall of the airspace, in obstacle order; :func:`_crossings` crosses them.
 
     A gap between two obstacles whose nearest points lie ``g`` apart,
     ``2 * buffer < g < 2 * (threshold + pitch)``, may hold no free cell; so may one of
@@ -1020,15 +1024,13 @@ def _passages(
     first such segment that keeps ``buffer`` from every obstacle (:func:`_segments_safe`) is
     kept, trying the middle of the gap and then points across its facing region (the two
     bounding boxes' overlap, or the obstacle's footprint on the wall;
-    :data:`_CROSSING_OFFSETS`). Returned in obstacle order, as ``(end, end)``.
+    :data:`_CROSSING_OFFSETS`).
     """
     obstacles = scenario.obstacles
-    aabbs = [_obstacle_aabb(o) for o in obstacles]
-    box_lo = np.array([a[0] for a in aabbs]).reshape(-1, 3)
-    box_hi = np.array([a[1] for a in aabbs]).reshape(-1, 3)
+    box_lo, box_hi = _aabbs(scenario)
     bounds = scenario.bounds_array
     widest = 2.0 * (threshold + pitch)
-    gaps = []  # (centre, unit normal, facing region lo / hi, both ends' bounding box lo / hi)
+    gaps: list[Gap] = []
     for i in range(len(obstacles)):
         # Bounding boxes at least as near as the widest gap (their distance is a lower bound).
         sep = np.maximum(np.maximum(box_lo[i + 1:] - box_hi[i], box_lo[i] - box_hi[i + 1:]), 0.0)
@@ -1051,34 +1053,30 @@ def _passages(
                 normal = np.eye(3)[axis] * (1.0 if side == 0 else -1.0)
                 gaps.append((0.5 * (face_lo + face_hi), normal, face_lo, face_hi,
                              np.minimum(box_lo[i], face_lo), np.maximum(box_hi[i], face_hi)))
-    out = []
-    for gap in gaps:
-        out += _crossings(scenario, (box_lo, box_hi), *gap, threshold, pitch, min_len)
-    return out
+    return gaps
 
 
 def _crossings(
     scenario: Scenario,
     aabbs: tuple[np.ndarray, np.ndarray],
-    centre: np.ndarray,
-    normal: np.ndarray,
-    face_lo: np.ndarray,
-    face_hi: np.ndarray,
-    union_lo: np.ndarray,
-    union_hi: np.ndarray,
+    gap: Gap,
     threshold: float,
     pitch: float,
     min_len: float,
 ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The certified crossings of one gap (see :func:`_passages`): at most one per direction."""
-    box_lo, box_hi = aabbs
+    """The certified segments across one gap (see :func:`_gaps`), ``(end, end)``: at most one
+    per direction. ``aabbs`` are the obstacles' bounding boxes (:func:`_aabbs`)."""
+    centre, normal, face_lo, face_hi, union_lo, union_hi = gap
     lo, hi = scenario.bounds_array.T
     exit_level, step = threshold + pitch, 0.25 * pitch
     reach = float(np.linalg.norm(union_hi - union_lo)) + exit_level
     s = step * np.arange(1, int(math.ceil(reach / step)) + 1)
-    # Only obstacles that may come within exit_level of the lines matter to the march.
+    # The lines start inside the union box and run at most reach + step from it: obstacles
+    # whose bounding boxes lie farther than that plus exit_level keep more than the buffer
+    # from them, and do not change the first point with exit_level either.
+    box_lo, box_hi = aabbs
     far = np.maximum(np.maximum(box_lo - union_hi, union_lo - box_hi), 0.0)
-    near = np.flatnonzero((far * far).sum(axis=1) < (reach + exit_level) ** 2)
+    near = np.flatnonzero((far * far).sum(axis=1) < (reach + step + exit_level) ** 2)
     local = ObstacleField([scenario.obstacles[k] for k in near])
     # The facing region, flat (the centre's coordinate) where the bounding boxes do not overlap.
     empty = face_lo > face_hi
@@ -1090,30 +1088,44 @@ def _crossings(
         across = np.cross(normal, d)
         ends_lo = np.minimum(across * (face_lo - centre), across * (face_hi - centre)).sum()
         ends_hi = np.maximum(across * (face_lo - centre), across * (face_hi - centre)).sum()
-        ts = np.array([0.0, *(ends_lo + f * (ends_hi - ends_lo) for f in _CROSSING_OFFSETS)])
-        # Every offset's line, both ways from its middle, in one batch: (offset, way, s, 3).
-        pts = (centre + ts[:, None, None, None] * across
-               + np.array([-1.0, 1.0])[None, :, None, None] * s[None, None, :, None] * d)
-        inside = np.all((pts >= lo) & (pts <= hi), axis=-1)
-        clear = local.signed_distance(pts)
-        for k in range(len(ts)):
+        for t in (0.0, *(ends_lo + f * (ends_hi - ends_lo) for f in _CROSSING_OFFSETS)):
+            pts = centre + t * across + np.array([-1.0, 1.0])[:, None, None] * s[:, None] * d
+            inside = np.all((pts >= lo) & (pts <= hi), axis=-1)
+            clear = local.signed_distance(pts)
             ends = []
             for way in range(2):
                 # The first point out of the gap, before the line leaves the airspace or
                 # meets an obstacle.
-                stop = np.flatnonzero(~inside[k, way] | (clear[k, way] < scenario.buffer))
-                good = np.flatnonzero(inside[k, way] & (clear[k, way] >= exit_level))
+                stop = np.flatnonzero(~inside[way] | (clear[way] < scenario.buffer))
+                good = np.flatnonzero(inside[way] & (clear[way] >= exit_level))
                 good = good[good < (stop[0] if stop.size else len(s))]
                 if good.size:
-                    ends.append((pts[k, way, good[0]], clear[k, way, good[0]]))
+                    ends.append((pts[way, good[0]].copy(), clear[way, good[0]]))
             if len(ends) == 2:
                 (e0, c0), (e1, c1) = ends
-                # Against the nearby obstacles alone: the others keep exit_level from the line.
                 if _segments_safe(local, e0[None], e1[None], np.array([c0]), np.array([c1]),
                                   scenario.buffer, min_len)[0]:
                     out.append((e0, e1))
                     break
     return out
+
+
+def _aabbs(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """Bounding boxes of the scenario's obstacles, ``(lo (n, 3), hi (n, 3))``, m."""
+    boxes = [_obstacle_aabb(o) for o in scenario.obstacles]
+    return (np.array([b[0] for b in boxes]).reshape(-1, 3),
+            np.array([b[1] for b in boxes]).reshape(-1, 3))
+
+
+def _labels_near(grid: _Grid, labels: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                 margin: float) -> set[int]:
+    """Components (:func:`_components`) with a cell within ``margin`` of the box ``[lo, hi]``
+    (per axis)."""
+    sl = tuple(slice(int(np.searchsorted(grid.axes[a], lo[a] - margin)),
+                     int(np.searchsorted(grid.axes[a], hi[a] + margin, side="right")))
+               for a in range(3))
+    found = np.unique(labels.reshape(grid.shape)[sl])
+    return set(found[found > 0].tolist())
 
 
 def _route_via_passages(
@@ -1125,30 +1137,58 @@ def _route_via_passages(
     b: np.ndarray,
     b_links: dict[int, float],
 ) -> np.ndarray | None:
-    """Vertices ``(m, 3)`` strictly between ``a`` and ``b`` over the grid and the narrow
-    passages of :func:`_passages`, or ``None``.
+    """Vertices ``(m, 3)`` strictly between ``a`` and ``b`` over the grid and segments across
+    narrow gaps (:func:`_gaps`, :func:`_crossings`), or ``None``.
 
-    The points are ``a``, ``b`` and the ends of every passage whose ends link to free cells
-    of two different components (:func:`_components`). Dijkstra finds the shortest route over
-    them: a passage costs its length, two points that link into a common component cost their
-    distance (a lower bound of the grid path between them: the route is the shortest by those
-    bounds). Each such leg is then searched by A*, which finds it (the component joins them).
+    Gaps are crossed only beside a component that ``a`` or ``b`` already reaches (through
+    the grid and the crossings found so far), in rounds, each for the end with fewer such
+    gaps, until the two meet; an end with no gap left beside what it reaches is sealed, and
+    refused without crossing every gap of the airspace.
+    A crossing is kept when its ends link to cells of two different components
+    (:func:`_components`). The points are ``a``, ``b`` and the crossings' ends. Dijkstra
+    finds the shortest route over them: a crossing costs its length, two points that link
+    into a common component cost their distance (a lower bound of the grid path between
+    them: the route is the shortest by those bounds). Each such leg is then searched by A*,
+    which finds it (the component joins them).
     """
     threshold = scenario.buffer + config.margin_m
-    min_len, radius = config.edge_check_m, config.connect_radius_cells
+    min_len, radius, pitch = config.edge_check_m, config.connect_radius_cells, grid.pitch
     labels = _components(grid)
-    component = [{int(labels[c]) for c in a_links}, {int(labels[c]) for c in b_links}]
     points, links, across = [a, b], [a_links, b_links], {}
-    for ends in _passages(scenario, threshold, grid.pitch, min_len):
-        found = [_endpoint_links(scenario, grid, e, float(scenario.signed_distance(e)), radius,
-                                 min_len) for e in ends]
-        joins = [{int(labels[c]) for c in f} for f in found]
-        if all(found) and not joins[0] & joins[1]:  # one that joins two components
-            n = len(points)
-            points += list(ends)
-            links += found
-            component += joins
-            across[n], across[n + 1] = n + 1, n
+    component = [{int(labels[c]) for c in lk} for lk in links]
+    gaps, aabbs = _gaps(scenario, threshold, pitch), _aabbs(scenario)
+    # Where a gap's crossings can end and link: its bounding box, grown by the march's
+    # overshoot (exit_level and a step) and the link radius.
+    margin = threshold + (1.25 + radius) * pitch
+    beside = [_labels_near(grid, labels, g[4], g[5], margin) for g in gaps]
+    reached = [set(component[0]), set(component[1])]  # from a, from b
+    pending = list(range(len(gaps)))
+    while not reached[0] & reached[1]:
+        ready = [[k for k in pending if beside[k] & side] for side in reached]
+        if not (ready[0] and ready[1]):
+            return None  # one end is sealed: no gap beside what it reaches is left to cross
+        # The end with fewer gaps beside it grows first (a sealed one ends the search soon).
+        ready = min(ready, key=len)
+        pending = [k for k in pending if k not in set(ready)]
+        for k in ready:
+            for ends in _crossings(scenario, aabbs, gaps[k], threshold, pitch, min_len):
+                found = [_endpoint_links(scenario, grid, e, float(scenario.signed_distance(e)),
+                                         radius, min_len) for e in ends]
+                joins = [{int(labels[c]) for c in f} for f in found]
+                if all(found) and not joins[0] & joins[1]:  # one that joins two components
+                    n = len(points)
+                    points += list(ends)
+                    links += found
+                    component += joins
+                    across[n], across[n + 1] = n + 1, n
+        for side in reached:  # what each end now reaches over the crossings kept so far
+            grew = True
+            while grew:
+                grew = False
+                for u, v in across.items():
+                    if component[u] & side and not component[v] <= side:
+                        side |= component[v]
+                        grew = True
     n = len(points)
     # Neighbours: across a passage, or linked into a common component.
     near = [[v for v in range(n) if v != u and (across.get(u) == v or component[u] & component[v])]
@@ -1214,7 +1254,7 @@ def _resolutions(config: PlannerConfig, scenario: Scenario) -> list[float]:
 def _plan_at(
     scenario: Scenario,
     config: PlannerConfig,
-    pitch: float,
+    grid: _Grid,
     start: np.ndarray,
     goal: np.ndarray,
     c_start: float,
@@ -1222,13 +1262,11 @@ def _plan_at(
     escape_to: float | None = None,
     passages: bool = False,
 ) -> np.ndarray | None:
-    """One attempt at pitch ``pitch``: the vertices between start and goal ``(m, 3)`` (the
-    thinned grid path, with any steps out to clearance ``escape_to`` (:func:`_escape`) at
-    its ends), or ``None``. With ``passages``, the grid's free components may be joined by
-    straight segments through gaps too narrow for the grid (:func:`_route_via_passages`)."""
-    threshold = scenario.buffer + config.margin_m
-    min_len = config.edge_check_m
-    grid = _build_grid(scenario, pitch, threshold, min_len)
+    """One attempt on ``grid``: the vertices between start and goal ``(m, 3)`` (the thinned
+    grid path, with any steps out to clearance ``escape_to`` (:func:`_escape`) at its ends),
+    or ``None``. With ``passages``, the grid's components may be joined by straight segments
+    through gaps too narrow for it (:func:`_route_via_passages`)."""
+    pitch, min_len = grid.pitch, config.edge_check_m
     radius = config.connect_radius_cells
     ends = []
     for label, point, clearance in (("start", start, c_start), ("goal", goal, c_goal)):
@@ -1254,7 +1292,7 @@ def _plan_at(
             return None
         chain = [route]
     else:
-        if not _maybe_connected(grid, start_links, goal_links):
+        if not _connected(grid, start_links, goal_links):
             logger.debug("resolution %g m: start and goal in different free components", pitch)
             return None
         path = _astar(grid, b, start_links, goal_links)
@@ -1313,6 +1351,9 @@ def _plan_uncached(scenario: Scenario, config: PlannerConfig, ends: Endpoints) -
     # Last, gaps too narrow for the grid, each crossed by one straight segment: again only
     # where nothing else was found, so no earlier plan changes.
     passes += [(mode, pitch, True) for mode in modes for pitch in pitches]
+    # Each pitch's grid is built once (the passes after the first reuse it; at most ~300 MB
+    # for max_cells, all pitches together).
+    grids: dict[float, _Grid] = {}
     tried = []
     for mode, pitch, passages in passes:
         n_cells = _n_cells(scenario, pitch)
@@ -1321,7 +1362,11 @@ def _plan_uncached(scenario: Scenario, config: PlannerConfig, ends: Endpoints) -
             continue
         if pitch not in tried:
             tried.append(pitch)
-        cells = _plan_at(scenario, config, pitch, start, goal, c_start, c_goal, mode, passages)
+        if pitch not in grids:
+            grids[pitch] = _build_grid(scenario, pitch, scenario.buffer + config.margin_m,
+                                       config.edge_check_m)
+        cells = _plan_at(scenario, config, grids[pitch], start, goal, c_start, c_goal, mode,
+                         passages)
         if cells is None:
             logger.info("%s: no path at resolution %g m%s", scenario.name, pitch,
                         " through narrow passages" if passages else "")
