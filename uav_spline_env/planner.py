@@ -1017,13 +1017,14 @@ def _gaps(scenario: Scenario, threshold: float, pitch: float) -> list[Gap]:
     A gap between two obstacles whose nearest points lie ``g`` apart,
     ``2 * buffer < g < 2 * (threshold + pitch)``, may hold no free cell; so may one of
     ``buffer < g < threshold + pitch`` between an obstacle and the airspace's wall (the track
-    may run along the wall; the grid's cells lie inside it). Through its middle (on the
-    wall), a line runs along each of the two coordinate axes most nearly perpendicular to the
-    gap, both ways, to the first point (a quarter pitch apart) inside the airspace with
-    clearance ``>= threshold + pitch``, from which free cells are in reach (1-Lipschitz). The
-    first such segment that keeps ``buffer`` from every obstacle (:func:`_segments_safe`) is
-    kept, trying the middle of the gap and then points across its facing region (the two
-    bounding boxes' overlap, or the obstacle's footprint on the wall;
+    may run along the wall; the grid's cells lie inside it). Through its middle (beside a
+    wall, midway across the band that keeps the buffer), a line runs along each of the two
+    coordinate axes most nearly perpendicular to the gap, both ways, to the first point (a
+    quarter pitch apart) inside the airspace with clearance ``>= threshold + pitch``, from
+    which free cells are in reach (1-Lipschitz). The first such segment that keeps
+    ``buffer`` from every obstacle (:func:`_segments_safe`) is kept, trying the middle of the
+    gap and then points across its facing region (the two bounding boxes' overlap, or the
+    obstacle's footprint beside the wall;
     :data:`_CROSSING_OFFSETS`).
     """
     obstacles = scenario.obstacles
@@ -1048,9 +1049,11 @@ def _gaps(scenario: Scenario, threshold: float, pitch: float) -> list[Gap]:
             wall = bounds[axis, side]
             gap = box_lo[i, axis] - wall if side == 0 else wall - box_hi[i, axis]
             if scenario.buffer + _EPS < gap < 0.5 * widest:
-                face_lo, face_hi = box_lo[i].copy(), box_hi[i].copy()
-                face_lo[axis] = face_hi[axis] = wall
                 normal = np.eye(3)[axis] * (1.0 if side == 0 else -1.0)
+                # Midway across the band that keeps the buffer, not on the wall itself: a
+                # smoother gets room on both sides.
+                face_lo, face_hi = box_lo[i].copy(), box_hi[i].copy()
+                face_lo[axis] = face_hi[axis] = wall + normal[axis] * 0.5 * (gap - scenario.buffer)
                 gaps.append((0.5 * (face_lo + face_hi), normal, face_lo, face_hi,
                              np.minimum(box_lo[i], face_lo), np.maximum(box_hi[i], face_hi)))
     return gaps

@@ -262,6 +262,18 @@ def test_a_slot_in_a_thin_wall_is_crossed_on_a_coarse_grid():
     np.testing.assert_allclose(crossings(path, 900.5), 1006.0, atol=1e-9)
 
 
+def test_a_gap_under_a_wall_is_crossed_midway_between_floor_and_buffer():
+    # 7 m under the wall, buffer 5: the band that keeps the buffer is z in [0, 2]; the
+    # crossing runs at 1 m, off the floor (a smoother gets room on both sides).
+    s = make([Box(min=(0.0, 900.0, 7.0), max=(2000.0, 920.0, 500.0))])
+    path = plan_path(s, NO_CACHE)
+    assert_valid(s, path)
+    heights = [a[2] + (910.0 - a[1]) / (b[1] - a[1]) * (b[2] - a[2])
+               for a, b in itertools.pairwise(path) if (a[1] - 910.0) * (b[1] - 910.0) < 0]
+    assert len(heights) == 1
+    assert heights[0] == pytest.approx(1.0, abs=1e-9)
+
+
 def test_the_passage_runs_through_the_middle_of_the_slot():
     s = make(wall_with_gap(1000.0, 12.0))
     xs = crossings(plan_path(s, NO_CACHE), 910.0)
