@@ -857,6 +857,11 @@ def _astar_kernel(free, blocked, heur, offsets, lengths, starts, start_g, goals,
     return np.empty(0, dtype=np.int64), expanded
 
 
+def _labels_of(labels: np.ndarray, links: dict[int, float]) -> set[int]:
+    """The components (:func:`_components` labels) of the linked cells."""
+    return {int(labels[c]) for c in links}
+
+
 def _connected(
     grid: _Grid, start_links: dict[int, float], goal_links: dict[int, float]
 ) -> bool:
@@ -864,8 +869,7 @@ def _connected(
     hopeless search at this resolution is skipped without expanding the whole reachable
     region (the search finds a path exactly when this holds)."""
     labels = _components(grid)
-    start_labels = {int(labels[c]) for c in start_links}
-    return any(int(labels[c]) in start_labels for c in goal_links)
+    return bool(_labels_of(labels, start_links) & _labels_of(labels, goal_links))
 
 
 def _thin(grid: _Grid, path: list[int]) -> np.ndarray:
@@ -1010,9 +1014,12 @@ _CROSSING_OFFSETS = (0.25, 0.75, 0.1, 0.9)
 Gap = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
-def _gaps(scenario: Scenario, threshold: float, pitch: float) -> list[Gap]:
+def _gaps(
+    scenario: Scenario, aabbs: tuple[np.ndarray, np.ndarray], threshold: float, pitch: float
+) -> list[Gap]:
     """Gaps that a grid at ``pitch`` may not resolve: between two obstacles, or between an
     obstacle and a wall of the airspace, in obstacle order; :func:`_crossings` crosses them.
+    ``aabbs`` are the obstacles' bounding boxes (:func:`_aabbs`).
 
     A gap between two obstacles whose nearest points lie ``g`` apart,
     ``2 * buffer < g < 2 * (threshold + pitch)``, may hold no free cell; so may one of
@@ -1028,7 +1035,7 @@ def _gaps(scenario: Scenario, threshold: float, pitch: float) -> list[Gap]:
     :data:`_CROSSING_OFFSETS`).
     """
     obstacles = scenario.obstacles
-    box_lo, box_hi = _aabbs(scenario)
+    box_lo, box_hi = aabbs
     bounds = scenario.bounds_array
     widest = 2.0 * (threshold + pitch)
     gaps: list[Gap] = []
@@ -1089,8 +1096,10 @@ def _crossings(
         d = np.eye(3)[axis] - normal[axis] * normal
         d /= np.linalg.norm(d)
         across = np.cross(normal, d)
-        ends_lo = np.minimum(across * (face_lo - centre), across * (face_hi - centre)).sum()
-        ends_hi = np.maximum(across * (face_lo - centre), across * (face_hi - centre)).sum()
+        # The facing region's extent along ``across``, from the centre.
+        corner_lo, corner_hi = across * (face_lo - centre), across * (face_hi - centre)
+        ends_lo = np.minimum(corner_lo, corner_hi).sum()
+        ends_hi = np.maximum(corner_lo, corner_hi).sum()
         for t in (0.0, *(ends_lo + f * (ends_hi - ends_lo) for f in _CROSSING_OFFSETS)):
             pts = centre + t * across + np.array([-1.0, 1.0])[:, None, None] * s[:, None] * d
             inside = np.all((pts >= lo) & (pts <= hi), axis=-1)
@@ -1158,8 +1167,9 @@ def _route_via_passages(
     min_len, radius, pitch = config.edge_check_m, config.connect_radius_cells, grid.pitch
     labels = _components(grid)
     points, links, across = [a, b], [a_links, b_links], {}
-    component = [{int(labels[c]) for c in lk} for lk in links]
-    gaps, aabbs = _gaps(scenario, threshold, pitch), _aabbs(scenario)
+    component = [_labels_of(labels, lk) for lk in links]
+    aabbs = _aabbs(scenario)
+    gaps = _gaps(scenario, aabbs, threshold, pitch)
     # Where a gap's crossings can end and link: its bounding box, grown by the march's
     # overshoot (exit_level and a step) and the link radius.
     margin = threshold + (1.25 + radius) * pitch
@@ -1177,7 +1187,7 @@ def _route_via_passages(
             for ends in _crossings(scenario, aabbs, gaps[k], threshold, pitch, min_len):
                 found = [_endpoint_links(scenario, grid, e, float(scenario.signed_distance(e)),
                                          radius, min_len) for e in ends]
-                joins = [{int(labels[c]) for c in f} for f in found]
+                joins = [_labels_of(labels, f) for f in found]
                 if all(found) and not joins[0] & joins[1]:  # one that joins two components
                     n = len(points)
                     points += list(ends)
@@ -1298,10 +1308,8 @@ def _plan_at(
         if not _connected(grid, start_links, goal_links):
             logger.debug("resolution %g m: start and goal in different free components", pitch)
             return None
-        path = _astar(grid, b, start_links, goal_links)
-        if path is None:
-            return None
-        chain = [_thin(grid, path)]
+        # Connected: A* finds a path (the components are its graph's).
+        chain = [_thin(grid, _astar(grid, b, start_links, goal_links))]
     if start_hop is not None:
         chain.insert(0, start_hop[None])
     if goal_hop is not None:
@@ -1370,9 +1378,9 @@ def _plan_uncached(scenario: Scenario, config: PlannerConfig, ends: Endpoints) -
                                        config.edge_check_m)
         cells = _plan_at(scenario, config, grids[pitch], start, goal, c_start, c_goal, mode,
                          passages)
+        how = " through narrow passages" if passages else ""
         if cells is None:
-            logger.info("%s: no path at resolution %g m%s", scenario.name, pitch,
-                        " through narrow passages" if passages else "")
+            logger.info("%s: no path at resolution %g m%s", scenario.name, pitch, how)
             continue
         chain = np.concatenate([start[None], cells, goal[None]], axis=0)
         step = np.sqrt((np.diff(chain, axis=0) ** 2).sum(axis=-1))
@@ -1386,7 +1394,7 @@ def _plan_uncached(scenario: Scenario, config: PlannerConfig, ends: Endpoints) -
             scenario.name,
             len(result),
             pitch,
-            " through narrow passages" if passages else "",
+            how,
             time.perf_counter() - t0,
         )
         return result
