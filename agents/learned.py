@@ -56,7 +56,13 @@ from agents.registry import SolverUnavailable
 from agents.solver import make_solution, seeded_rng
 from uav_spline_env.bspline import Spline
 from uav_spline_env.config import SplineConfig
-from uav_spline_env.envs.scenario_source import N_BINS, PreparedScenario, prepare_problem
+from uav_spline_env.cost import CostResult, lower_bound
+from uav_spline_env.envs.scenario_source import (
+    N_BINS,
+    PreparedScenario,
+    fit_chord,
+    prepare_problem,
+)
 from uav_spline_env.envs.uav_spline import UavSplineEnv
 from uav_spline_env.envs.uav_spline_place import (
     DEFAULT_ALPHA,
@@ -70,6 +76,7 @@ from uav_spline_env.solution import Solution
 
 __all__ = [
     "CHECKPOINT_NAME",
+    "DEFAULT_CERTIFY",
     "DEFAULT_POLICY_DIR",
     "DEFAULT_REFINE_POLICY_DIR",
     "DEFAULT_SAMPLES",
@@ -100,6 +107,9 @@ DEFAULT_SAMPLES = 40
 #: Scales of the policy's standard deviation for those draws, taken in turn (half of them
 #: wider: chosen on the validation scenarios, see the README).
 DEFAULT_TEMPERATURES = (2.0, 3.0)
+#: ``ppo`` keeps the chord-length knots, without inference, when their J is within this share
+#: of J's lower bound (:func:`uav_spline_env.cost.lower_bound`): no placement can gain more.
+DEFAULT_CERTIFY = 0.01
 #: Most draws in one solve: all are fitted and scored in one batch (~45 kB each).
 MAX_SAMPLES = 4096
 
@@ -192,8 +202,15 @@ class KnotPolicy:
         mean, _ = self.action_distribution(obs)
         return np.tanh(mean) if self.algo == "sac" else mean
 
-    def distribution(self, problem: Problem) -> tuple[PreparedScenario, np.ndarray, np.ndarray]:
+    def distribution(
+        self,
+        problem: Problem,
+        chord_fit: tuple[np.ndarray, np.ndarray, CostResult] | None = None,
+    ) -> tuple[PreparedScenario, np.ndarray, np.ndarray]:
         """The env's observation of ``problem`` and the policy's Gaussian there.
+
+        ``chord_fit`` is the problem's chord-length fit when already at hand
+        (:func:`~uav_spline_env.envs.scenario_source.fit_chord`).
 
         Returns
         -------
@@ -203,14 +220,18 @@ class KnotPolicy:
         mean, std : ndarray, shape (A,)
             As :meth:`action_distribution`.
         """
+        self.check_problem(problem)
+        entry = prepare_problem(problem, self.n_bins, chord_fit)
+        obs = observation(entry, observation_layout(problem.n_interior, self.n_bins))
+        return (entry, *self.action_distribution(obs))
+
+    def check_problem(self, problem: Problem) -> None:
+        """Raise ValueError unless ``problem`` has the policy's control-point count."""
         if problem.n_control != self.n_control:
             raise ValueError(
                 f"policy {self.path} places knots for {self.n_control} control points, "
                 f"the problem has {problem.n_control}"
             )
-        entry = prepare_problem(problem, self.n_bins)
-        obs = observation(entry, observation_layout(problem.n_interior, self.n_bins))
-        return (entry, *self.action_distribution(obs))
 
     def squash(self, raw: np.ndarray) -> np.ndarray:
         """Actions in [-1, 1] from Gaussian draws: clipped, as the env clips them (SAC's
@@ -392,6 +413,11 @@ class PPOSolver:
     scored in one batched call, and the knots with the lowest J are kept. ``samples=1`` is
     the deterministic policy alone (``ppo-greedy``).
 
+    First of all, the chord-length fit is scored: when its J is within ``certify`` of J's
+    lower bound (:func:`uav_spline_env.cost.lower_bound`, reached only by a straight track
+    clear of obstacles), no knot placement can improve it by more, and it is returned as it
+    is, without inference (a GA on such a problem converges within its first generations).
+
     Parameters
     ----------
     name : str
@@ -411,6 +437,9 @@ class PPOSolver:
         Share of ``samples`` in the second round, in [0, 1) (default 1/3: 27 + 13 of 40).
     local_temperature : float
         Scale of the standard deviation in the second round, >= 0 (default 1).
+    certify : float
+        Relative distance to J's lower bound within which the chord-length fit is kept
+        without inference, >= 0; 0 never (default :data:`DEFAULT_CERTIFY`, 1 %).
     """
 
     name: str = "ppo"
@@ -420,6 +449,7 @@ class PPOSolver:
     chord: bool = True
     local_fraction: float = 1 / 3
     local_temperature: float = 1.0
+    certify: float = DEFAULT_CERTIFY
     policy: KnotPolicy = field(init=False, repr=False, compare=False)
     _scales: np.ndarray = field(init=False, repr=False, compare=False)
     _n_local: int = field(init=False, repr=False, compare=False)
@@ -434,9 +464,11 @@ class PPOSolver:
             raise ValueError(f"samples must be in [1, {MAX_SAMPLES}] and temperatures a "
                              f"non-empty tuple of values >= 0, got {self.samples!r} and "
                              f"{self.temperatures!r}")
-        if not (0 <= self.local_fraction < 1 and self.local_temperature >= 0):
-            raise ValueError(f"local_fraction must be in [0, 1) and local_temperature >= 0, got "
-                             f"{self.local_fraction!r} and {self.local_temperature!r}")
+        if not (0 <= self.local_fraction < 1 and self.local_temperature >= 0
+                and self.certify >= 0):
+            raise ValueError(f"local_fraction must be in [0, 1), local_temperature and certify "
+                             f">= 0, got {self.local_fraction!r}, {self.local_temperature!r} "
+                             f"and {self.certify!r}")
         object.__setattr__(self, "temperatures", temps)
         n_local = int(self.samples * self.local_fraction)
         n_first = self.samples - n_local
@@ -463,9 +495,14 @@ class PPOSolver:
 
     def best_spline(self, problem: Problem, rng: np.random.Generator) -> tuple[Spline, int]:
         """The lowest-J of the policy's ``samples`` placements (its pinned least-squares
-        spline), and how many were scored."""
+        spline), and how many were scored; or the chord-length fit and 1, when it is within
+        ``certify`` of J's lower bound."""
         policy = self.policy
-        entry, mean, std = policy.distribution(problem)
+        policy.check_problem(problem)
+        chord = fit_chord(problem)
+        if float(chord[2].total[0]) <= (1.0 + self.certify) * lower_bound(problem):
+            return Spline(problem.full_knots(chord[0]), chord[1], problem.degree), 1
+        entry, mean, std = policy.distribution(problem, chord)
 
         def score(draws: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
             """The lowest J of a batch of draws, with its draw, knots and control points."""
@@ -510,8 +547,9 @@ class PPOSolver:
 
 
 def greedy_solver(**options: Any) -> PPOSolver:
-    """``ppo-greedy``: the deterministic policy alone (one knot vector, no sampling)."""
-    return PPOSolver(name="ppo-greedy", samples=1, **options)
+    """``ppo-greedy``: the deterministic policy alone (one knot vector, no sampling, and no
+    shortcut to the chord-length knots)."""
+    return PPOSolver(name="ppo-greedy", samples=1, certify=0.0, **options)
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,15 @@ J / J(full ga) against its share of the full GA's time and evaluations. Also dra
 training curve of the shipped policy (``agents/policies/ppo_place/evaluations.npz``) to
 ``--figure``.
 
+``--obstacles 3,6,10,15,20,25`` runs instead the obstacle-count sweep: ``--n-per-count``
+paper-like scenarios per count (seeds 20000 + 100 * count + i, outside the train and test
+splits), ``ga``, ``ppo`` and ``ppo+refine`` on each, and per count the medians of J(ppo) /
+J(ga) and time(ga) / time(ppo), the GA's median number of generations (it stops early once
+its best is feasible and converged, or after 30 generations without gain) and each method's
+collision-free count: where the policy matches the GA, and at what share of its compute.
+
 Run: ``python benchmarks/ga_vs_ppo.py [--n-test 16] [--n-train 8] [--figure FILE.png]``
+or ``python benchmarks/ga_vs_ppo.py --obstacles 3,6,10,15,20,25 [--n-per-count 16]``
 """
 
 from __future__ import annotations
@@ -25,7 +33,7 @@ from agents.learned import DEFAULT_POLICY_DIR, PPOGASolver, PPOSolver
 from agents.registry import make_solver
 from uav_spline_env.evaluation import warm_up
 from uav_spline_env.problem import Problem
-from uav_spline_env.scenarios import bank, suite
+from uav_spline_env.scenarios import bank, paper_like, suite
 
 METHODS = (
     "ga", "ga+refine", "ppo-greedy", "ppo", "ppo+refine", "ppo+ga", "ppo-refine-env", "chord"
@@ -79,6 +87,23 @@ def frontier(scenarios) -> None:
     print(f"{'ga (full)':26s} {1.0:14.3f} {1.0:14.4f} {ga['n'].mean():12.0f}")
 
 
+def obstacle_sweep(counts: list[int], n: int) -> None:
+    """``ga``, ``ppo`` and ``ppo+refine`` on ``n`` paper-like scenarios per obstacle count."""
+    solvers = {m: make_solver(m) for m in ("ga", "ppo", "ppo+refine")}
+    population = GAConfig().population
+    print(f"obstacle-count sweep ({n} paper-like scenarios per count)")
+    print(f"{'obstacles':>9s} {'median J_ppo/J_ga':>18s} {'median t_ga/t_ppo':>18s} "
+          f"{'ga generations':>15s} {'collision-free ga / ppo / ppo+refine':>37s}")
+    for count in counts:
+        scenarios = [paper_like(20000 + 100 * count + i, n_obstacles=count) for i in range(n)]
+        res = solve_all(scenarios, solvers)
+        ga, ppo = res["ga"], res["ppo"]
+        free = " / ".join(f"{int(res[m]['free'].sum())}" for m in solvers)
+        print(f"{count:9d} {np.median(ppo['J'] / ga['J']):18.2f} "
+              f"{np.median(ga['t'] / ppo['t']):18.0f} {np.median(ga['n']) / population:15.0f} "
+              f"{free + f' of {n}':>37s}")
+
+
 def training_curve(figure: Path) -> None:
     data = np.load(DEFAULT_POLICY_DIR / "evaluations.npz")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -105,8 +130,14 @@ def main() -> None:
     ap.add_argument("--n-test", type=int, default=16)
     ap.add_argument("--n-train", type=int, default=8)
     ap.add_argument("--figure", type=Path, default=Path("docs/training_curve.png"))
+    ap.add_argument("--obstacles", default=None,
+                    help="comma-separated obstacle counts: run the obstacle-count sweep only")
+    ap.add_argument("--n-per-count", type=int, default=16)
     args = ap.parse_args()
     threadpool_limits(1)
+    if args.obstacles:
+        obstacle_sweep([int(c) for c in args.obstacles.split(",")], args.n_per_count)
+        return
     solvers = {m: make_solver(m) for m in METHODS}
     test = run_set("test split", bank("test", args.n_test), solvers)
     run_set("paper5", suite("paper5"), solvers)

@@ -54,7 +54,15 @@ if TYPE_CHECKING:
 # gradient.
 _MIN_SPEED = 1e-9
 
-__all__ = ["TERMS", "CostResult", "cost", "cost_and_gradient", "gradient_bases", "menger_curvature"]
+__all__ = [
+    "TERMS",
+    "CostResult",
+    "cost",
+    "cost_and_gradient",
+    "gradient_bases",
+    "lower_bound",
+    "menger_curvature",
+]
 
 #: Names of the terms of J, in the order of the solution file.
 TERMS = ("data", "curvature", "dynamics", "length", "knots", "obstacle")
@@ -303,6 +311,25 @@ def cost(
     return _terms_from_samples(
         problem, X[:, :S], ds, kappa, vel, acc, X[:, S:], knots, degree, samples
     )
+
+
+def lower_bound(problem: Problem) -> float:
+    """A lower bound of J over every curve from the problem's start to its goal.
+
+    Every term is >= 0, and the length term ``L / L_raw`` is at least the straight
+    start-goal distance over ``L_raw`` (up to the quadrature of ``L``, far below 1e-3 with
+    the cost's samples), so ``J >= w_l |p_W - p_1| / L_raw``. It is reached only where the
+    raw track is straight and clear of obstacles: a spline within a per cent of it has no
+    more than that per cent left for any knot placement to gain.
+
+    Returns
+    -------
+    float
+        The bound (dimensionless, like J).
+    """
+    wp = problem.waypoints
+    return float(problem.cost_config.weights.length * np.linalg.norm(wp[-1] - wp[0])
+                 / problem.raw_length_m)
 
 
 def _polyline_cost(problem: Problem, knots: np.ndarray, c: np.ndarray) -> CostResult:

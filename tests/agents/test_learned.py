@@ -10,6 +10,7 @@ import pytest
 from agents.learned import (
     DEFAULT_POLICY_DIR,
     DEFAULT_REFINE_POLICY_DIR,
+    KnotPolicy,
     PPORefineEnvSolver,
     PPOSolver,
     load_policy,
@@ -20,7 +21,7 @@ from uav_spline_env.config import CostConfig
 from uav_spline_env.io import scenario_from_dict
 from uav_spline_env.metrics import TOLERANCE_M
 from uav_spline_env.problem import Problem
-from uav_spline_env.scenarios import bank
+from uav_spline_env.scenarios import bank, paper_like
 
 
 @pytest.fixture(scope="module")
@@ -91,10 +92,37 @@ def test_second_round_searches_around_the_first_rounds_best(test_problems, cost_
     assert single.best_knots(p, np.random.default_rng(5))[1] == 48
 
 
+def test_a_chord_fit_at_the_lower_bound_is_kept_without_inference(monkeypatch):
+    # An empty airspace: the chord fit of the straight track is within 1 % of J's bound.
+    clear = Problem.from_scenario(paper_like(11, n_obstacles=0))
+    ppo = make_solver("ppo")
+    sol = ppo.solve(clear)
+    chord = make_solver("chord").solve(clear)
+    assert sol.evaluations == 1
+    np.testing.assert_array_equal(sol.spline.knots, chord.spline.knots)
+    np.testing.assert_allclose(sol.spline.control_points, chord.spline.control_points)
+    # Without the shortcut the policy samples its placements, and gains under 1 %.
+    full = PPOSolver(certify=0.0).solve(clear)
+    assert full.evaluations == ppo.samples
+    assert full.evaluation.total >= sol.evaluation.total / 1.01
+    # A track that bends round obstacles is not certified.
+    bent = Problem.from_scenario(paper_like(11))
+    assert ppo.solve(bent).evaluations == ppo.samples
+
+    def no_inference(*args, **kwargs):
+        raise RuntimeError("inference")
+
+    monkeypatch.setattr(KnotPolicy, "distribution", no_inference)
+    assert ppo.solve(clear).evaluations == 1
+    # The greedy policy is the policy alone, on every problem.
+    with pytest.raises(RuntimeError, match="inference"):
+        make_solver("ppo-greedy").solve(clear)
+
+
 def test_decoding_settings_are_checked():
     for bad in (dict(samples=0), dict(samples=40.5), dict(temperatures=()),
                 dict(temperatures=(-1.0,)), dict(local_fraction=1.0),
-                dict(local_temperature=-0.5)):
+                dict(local_temperature=-0.5), dict(certify=-0.01)):
         with pytest.raises(ValueError):
             PPOSolver(**bad)
     assert PPOSolver(samples=40.0).samples == 40

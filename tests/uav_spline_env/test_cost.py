@@ -6,8 +6,16 @@ import numpy as np
 import pytest
 
 from uav_spline_env.bspline import Spline
-from uav_spline_env.cost import TERMS, cost, cost_and_gradient, gradient_bases, menger_curvature
+from uav_spline_env.cost import (
+    TERMS,
+    cost,
+    cost_and_gradient,
+    gradient_bases,
+    lower_bound,
+    menger_curvature,
+)
 from uav_spline_env.problem import Problem
+from uav_spline_env.scenarios import paper_like
 
 
 def test_batched_cost_equals_one_by_one(paper_problem):
@@ -135,3 +143,26 @@ def test_polyline_obstacle_term_is_taken_along_its_segments(paper_problem):
     dense = np.sum((x**2 + x**4) * np.concatenate(ds)) / m
     assert dense > 1.0
     assert res.terms["obstacle"][0] == pytest.approx(dense, rel=0.05)
+
+
+@pytest.mark.parametrize("n_obstacles", [0, 3, 25])
+def test_no_spline_scores_below_the_lower_bound(n_obstacles):
+    # Random placements, and control points far off the fit (curves that wander and detour).
+    p = Problem.from_scenario(paper_like(31 + n_obstacles, n_obstacles=n_obstacles))
+    rng = np.random.default_rng(n_obstacles)
+    interior = p.repair(np.sort(rng.uniform(0, 1, (64, p.n_interior)), axis=1))
+    res, c = p.cost_of_knots(interior)
+    c = c + rng.normal(0.0, 30.0, c.shape) * np.r_[0, np.ones(p.n_control - 2), 0][:, None]
+    wild = cost(p, p.full_knots(interior), c, p.degree)
+    bound = lower_bound(p)
+    assert bound > 0
+    assert res.total.min() >= bound * (1 - 1e-3) and wild.total.min() >= bound * (1 - 1e-3)
+
+
+def test_the_lower_bound_is_tight_for_a_straight_clear_track():
+    p = Problem.from_scenario(paper_like(7, n_obstacles=0))
+    j0 = p.cost_of_knots(p.chord_knots()[None])[0].total[0]
+    assert lower_bound(p) <= j0 <= 1.01 * lower_bound(p)
+    # A track with a detour: its straight start-goal distance is shorter than the track.
+    bent = Problem.from_scenario(paper_like(7))
+    assert lower_bound(bent) < bent.cost_config.weights.length

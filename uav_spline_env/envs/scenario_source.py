@@ -50,6 +50,7 @@ __all__ = [
     "SplineFeaturizer",
     "as_scenario",
     "cost_config_from",
+    "fit_chord",
     "gap_features",
     "path_features",
     "prepare",
@@ -436,16 +437,21 @@ def _build(
     return prepare_problem(Problem.from_scenario(scenario, spline=spline, cost_config=cost), n_bins)
 
 
-def prepare_problem(problem: Problem, n_bins: int = N_BINS) -> PreparedScenario:
+def prepare_problem(
+    problem: Problem,
+    n_bins: int = N_BINS,
+    chord_fit: tuple[np.ndarray, np.ndarray, CostResult] | None = None,
+) -> PreparedScenario:
     """The :class:`PreparedScenario` of an existing problem (not cached).
 
     What a solver that uses an env's observation needs (e.g. a learned knot policy).
+    ``chord_fit`` is the chord-length fit when already at hand: ``(interior knots (q,),
+    control points (n, 3), problem.cost(..., samples=True) of that spline)``
+    (:func:`fit_chord`).
     """
     scenario = problem.scenario
-    knots = problem.chord_knots()
+    knots, c, res = chord_fit if chord_fit is not None else fit_chord(problem)
     full = problem.full_knots(knots)
-    c = problem.fit(knots)
-    res = problem.cost(full, c, samples=True)
     j0 = float(res.total[0])
     if not (np.isfinite(j0) and j0 > 0):
         raise RuntimeError(f"{scenario.name}: chord fit has invalid cost J0={j0!r}")
@@ -473,6 +479,15 @@ def prepare_problem(problem: Problem, n_bins: int = N_BINS) -> PreparedScenario:
         chord_gap_features=arrays[5],
         featurizer=featurizer,
     )
+
+
+def fit_chord(problem: Problem) -> tuple[np.ndarray, np.ndarray, CostResult]:
+    """The chord-length knots, their pinned least-squares control points and that spline's
+    ``problem.cost(..., samples=True)``: shapes ``(q,)``, ``(n, 3)``."""
+    knots = problem.chord_knots()
+    full = problem.full_knots(knots)
+    c = problem.fit(knots, full)
+    return knots, c, problem.cost(full, c, samples=True)
 
 
 _CACHE: OrderedDict[tuple, PreparedScenario] = OrderedDict()
