@@ -6,8 +6,10 @@
   pinned least-squares fit. The policy is a Gaussian over placements: its mean, the
   chord-length knots (action 0) and 25 draws from it (at 2 and 3 times its standard
   deviation in turn) are scored in one batched fit-and-cost call, then 13 draws around the
-  best of them (at its standard deviation), and the lowest J is kept (sampling decoding, as
-  learned routing heuristics do). ``ppo-greedy`` is the mean action alone.
+  best of them (at its standard deviation) unless that is the chord-length knots, and the
+  lowest J is kept (sampling decoding, as learned routing heuristics do). A chord-length fit
+  within 1 % of J's lower bound (a straight track clear of obstacles) is kept without
+  inference. ``ppo-greedy`` is the mean action alone.
 * ``ppo+refine`` — ``ppo``'s knots, then the curvature-aware refinement
   (:func:`agents.refine.refine`). As in
   ``ga+refine``, the chord-length knots are refined too and the better result kept (safe
@@ -409,7 +411,9 @@ class PPOSolver:
     action, the chord-length knots when ``chord``, and draws at ``temperatures`` times its
     standard deviation in turn (seeded by ``seed``); the last ``local_fraction`` of the
     ``samples`` (rounded down) are drawn in a second round around the first round's best
-    action, at ``local_temperature`` times the standard deviation. Each round is fitted and
+    action, at ``local_temperature`` times the standard deviation — unless that is the
+    chord-length knots: then none of the policy's placements improved on them, round one
+    already drew round them, and the solve ends there. Each round is fitted and
     scored in one batched call, and the knots with the lowest J are kept. ``samples=1`` is
     the deterministic policy alone (``ppo-greedy``).
 
@@ -522,17 +526,21 @@ class PPOSolver:
                                       base_knots=entry.chord_knots)
             return problem.spline_from_knots(knots), 1
         best = score(draws)
+        scored = len(draws) + (self.chord and self.samples - n_local >= 2)
         if self.chord and self.samples - n_local >= 2 and entry.j0 < best[0]:
-            # Action 0, the chord-length knots: scored already, for the observation (J0).
+            # Action 0, the chord-length knots: scored already, for the observation (J0). Then
+            # no draw of the policy's beat them, and the draws round them were round one's.
             best = (entry.j0, np.zeros_like(mean), entry.chord_knots, entry.chord_control_points)
+            n_local = 0
         if n_local:
             # Round two, around the best placement: the policy's draws land near a good
             # basin more often than in it (the README's decoding table).
             local = best[1] + (self.local_temperature * std) * rng.standard_normal(
                 (n_local, mean.size))
             best = min(best, score(local), key=lambda r: r[0])
+            scored += n_local
         # The batch's own fit: refitting the winner would give the same control points.
-        return Spline(problem.full_knots(best[2]), best[3], problem.degree), self.samples
+        return Spline(problem.full_knots(best[2]), best[3], problem.degree), scored
 
     def best_knots(self, problem: Problem, rng: np.random.Generator) -> tuple[np.ndarray, int]:
         """The interior knots of :meth:`best_spline`, and how many placements were scored."""

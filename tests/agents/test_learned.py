@@ -92,6 +92,16 @@ def test_second_round_searches_around_the_first_rounds_best(test_problems, cost_
     assert single.best_knots(p, np.random.default_rng(5))[1] == 48
 
 
+def test_no_second_round_round_the_chord_knots(cost_batches):
+    # An empty airspace with the shortcut off: none of the policy's 26 placements beats the
+    # chord-length knots, so the solve ends after round one.
+    clear = Problem.from_scenario(paper_like(11, n_obstacles=0))
+    solver = PPOSolver(certify=0.0)
+    spline, scored = solver.best_spline(clear, np.random.default_rng(0))
+    assert [len(b) for b in cost_batches] == [26] and scored == 27
+    np.testing.assert_array_equal(spline.interior_knots, clear.chord_knots())
+
+
 def test_a_chord_fit_at_the_lower_bound_is_kept_without_inference(monkeypatch):
     # An empty airspace: the chord fit of the straight track is within 1 % of J's bound.
     clear = Problem.from_scenario(paper_like(11, n_obstacles=0))
@@ -103,7 +113,7 @@ def test_a_chord_fit_at_the_lower_bound_is_kept_without_inference(monkeypatch):
     np.testing.assert_allclose(sol.spline.control_points, chord.spline.control_points)
     # Without the shortcut the policy samples its placements, and gains under 1 %.
     full = PPOSolver(certify=0.0).solve(clear)
-    assert full.evaluations == ppo.samples
+    assert full.evaluations > 1
     assert full.evaluation.total >= sol.evaluation.total / 1.01
     # A track that bends round obstacles is not certified.
     bent = Problem.from_scenario(paper_like(11))
