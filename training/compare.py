@@ -415,7 +415,11 @@ def run(args: argparse.Namespace) -> int:
     logger.info("compare: %d runs, %d already done, %d to do", len(tasks),
                 len(tasks) - len(pending), len(pending))
     failures = _run_tasks(pending, rows, csv_path, int(args.workers), len(tasks))
-    # Also without new rows: a damaged line read is dropped from the file.
+    # Rows as the tasks are ordered (scenario, method, seed), not as the workers finished
+    # them; rows of other runs in the file stay first, in their order. Also without new
+    # rows: a damaged line read is dropped from the file.
+    order = {task_key(t): i for i, t in enumerate(tasks)}
+    rows = dict(sorted(rows.items(), key=lambda kv: (kv[0] in order, order.get(kv[0], 0))))
     write_rows(csv_path, rows.values(), if_changed=True)
 
     wanted = {task_key(t) for t in tasks}

@@ -12,7 +12,10 @@ File format (JSON, DESIGN.md)::
      "evaluations": N, "history": [best J per generation or step, ...]}
 
 ``scipy.interpolate.BSpline(knots, control_points, degree)`` reproduces the curve exactly.
-``seed`` and ``history`` are optional extras (``history`` is empty for one-shot methods), and
+The file is strict JSON: JSON has no infinity, so ``min_clearance_m`` is ``null`` where
+there is no obstacle to measure a clearance to (+inf in :class:`Solution`), as is an
+infinite entry of ``history``; every other number is finite. ``seed`` and ``history`` are
+optional extras (``history`` is empty for one-shot methods), and
 so is ``inputs``, the digest ``uav-spline compare`` checks before reusing a file.
 """
 
@@ -79,7 +82,7 @@ class Solution:
             "knots": [float(v) for v in self.spline.knots],
             "control_points": [[float(v) for v in p] for p in self.spline.control_points],
             "metrics": {
-                k: (bool(v) if isinstance(v, bool | np.bool_) else float(v))
+                k: (bool(v) if isinstance(v, bool | np.bool_) else _json_number(v, k))
                 for k, v in metrics.items()
             },
             "cost": {
@@ -87,7 +90,7 @@ class Solution:
                 "terms": {k: float(v) for k, v in self.evaluation.terms.items()},
             },
             "evaluations": int(self.evaluations),
-            "history": [float(v) for v in self.history],
+            "history": [_json_number(v, "history") for v in self.history],
         }
         if self.inputs is not None:
             data["inputs"] = self.inputs
@@ -120,6 +123,8 @@ class Solution:
                 if not isinstance(m[f.name], bool):
                     raise ValueError(f"metrics.{f.name}: must be true or false, got "
                                      f"{m[f.name]!r}")
+            elif f.name == "min_clearance_m" and m[f.name] is None:
+                m[f.name] = np.inf  # no obstacle
             else:
                 m[f.name] = _number(m[f.name], f"metrics.{f.name}")
         metrics = Metrics(**m)
@@ -148,10 +153,20 @@ class Solution:
             compute_time_s=compute_time,
             evaluations=_integer(data.get("evaluations", 0), "evaluations", least=0),
             seed=None if seed is None else _integer(seed, "seed"),
-            history=tuple(_number(v, f"history[{i}]")
+            history=tuple(np.inf if v is None else _number(v, f"history[{i}]")
                           for i, v in enumerate(data.get("history", ()))),
             inputs=inputs,
         )
+
+
+def _json_number(value: float, name: str) -> float | None:
+    """``value`` as a float for the file: ``None`` (``null``) for +inf, where the format
+    allows it (``min_clearance_m``, ``history``); the writer refuses any other non-finite
+    value."""
+    v = float(value)
+    if v == np.inf and name in ("min_clearance_m", "history"):
+        return None
+    return v
 
 
 def _number(value: object, name: str) -> float:
@@ -194,8 +209,14 @@ def write_json_atomic(path: str | os.PathLike, data: object) -> None:
 
 
 def write_solution(path: str | os.PathLike, solution: Solution) -> None:
-    """Write a solution file atomically."""
-    write_json_atomic(path, solution.to_dict())
+    """Write a solution file atomically.
+
+    Raises
+    ------
+    ValueError
+        A NaN or infinite number where the format has none (nothing is written).
+    """
+    write_text_atomic(path, json.dumps(solution.to_dict(), indent=1, allow_nan=False) + "\n")
 
 
 class SolutionError(ValueError):

@@ -146,7 +146,9 @@ def test_compare_in_worker_processes_with_figures(scenario_dir, tmp_path):
     code = main(["compare", "--scenarios", str(scenario_dir), "--methods", "polyline,chord",
                  "--seeds", "2", "--out", str(out), "--workers", "2"])
     assert code == 0
-    assert len(read_rows(out / "results.csv")) == 4
+    # The rows in the tasks' order (scenario, method, seed), whichever worker finished first.
+    assert list(read_rows(out / "results.csv")) == [
+        ("wall-gap", m, seed) for m in ("polyline", "chord") for seed in (0, 1)]
     assert len(list((out / "solutions").glob("*.json"))) == 4
     figs = {p.name for p in (out / "figures").glob("*.png")}
     assert {"wall-gap__paths.png", "wall-gap__curvature.png"} <= figs
@@ -292,8 +294,11 @@ def test_compare_on_a_scenario_without_obstacles(tmp_path):
     assert len(rows) == 4
     assert all(float(r["min_clearance_m"]) == np.inf and r["collision_free"] == "True"
                for r in rows)
-    sol = read_solution(out / "solutions" / "empty__chord__seed0.json")
-    assert sol.evaluation.metrics.min_clearance_m == np.inf
+    path = out / "solutions" / "empty__chord__seed0.json"
+    assert read_solution(path).evaluation.metrics.min_clearance_m == np.inf
+    # Strict JSON (no Infinity): the clearance to no obstacle is null.
+    strict = json.loads(path.read_text(), parse_constant=lambda name: pytest.fail(name))
+    assert strict["metrics"]["min_clearance_m"] is None
 
 
 def test_finished_runs_missing_from_the_csv_are_recovered(scenario_dir, tmp_path, monkeypatch):

@@ -1,5 +1,6 @@
 """Solution files: one writer, one reader, scipy's BSpline as the check."""
 
+import dataclasses
 import json
 import re
 
@@ -80,3 +81,37 @@ def test_a_file_that_is_no_object_is_refused(tmp_path):
     path.write_text("[1]")
     with pytest.raises(SolutionError, match="top level: must be a JSON object"):
         read_solution(path)
+
+
+def _strict(text: str):
+    """JSON as a strict parser reads it: no NaN, Infinity or -Infinity."""
+    def refuse(name):
+        raise ValueError(f"not JSON: {name}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_a_file_is_strict_json_without_obstacles_too(solution, tmp_path):
+    problem = Problem.from_scenario(dataclasses.replace(wall_gap(), obstacles=()))
+    spline = problem.spline_from_knots(problem.chord_knots())
+    free = dataclasses.replace(solution, spline=spline, evaluation=evaluate(problem, spline),
+                               history=(np.inf, 2.0))
+    assert free.evaluation.metrics.min_clearance_m == np.inf
+    path = tmp_path / "free.json"
+    write_solution(path, free)
+    data = _strict(path.read_text())
+    assert data["metrics"]["min_clearance_m"] is None and data["history"] == [None, 2.0]
+    back = read_solution(path)
+    assert back.evaluation.metrics.min_clearance_m == np.inf and back.history == (np.inf, 2.0)
+    assert back.to_dict() == free.to_dict()
+    write_solution(tmp_path / "sol.json", solution)  # with obstacles
+    _strict((tmp_path / "sol.json").read_text())
+
+
+def test_a_nan_the_format_has_no_place_for_is_refused_and_nothing_written(solution, tmp_path):
+    bad = dataclasses.replace(solution, evaluation=dataclasses.replace(solution.evaluation,
+                                                                       total=float("nan")))
+    path = tmp_path / "bad.json"
+    with pytest.raises(ValueError):
+        write_solution(path, bad)
+    assert not path.exists() and not list(tmp_path.iterdir())
