@@ -504,7 +504,7 @@ class PPOSolver:
         policy = self.policy
         policy.check_problem(problem)
         chord = fit_chord(problem)
-        if float(chord[2].total[0]) <= (1.0 + self.certify) * lower_bound(problem):
+        if self.certify and float(chord[2].total[0]) <= (1 + self.certify) * lower_bound(problem):
             return Spline(problem.full_knots(chord[0]), chord[1], problem.degree), 1
         entry, mean, std = policy.distribution(problem, chord)
 
@@ -526,8 +526,9 @@ class PPOSolver:
                                       base_knots=entry.chord_knots)
             return problem.spline_from_knots(knots), 1
         best = score(draws)
-        scored = len(draws) + (self.chord and self.samples - n_local >= 2)
-        if self.chord and self.samples - n_local >= 2 and entry.j0 < best[0]:
+        with_chord = self.chord and self.samples - n_local >= 2
+        scored = len(draws) + with_chord
+        if with_chord and entry.j0 < best[0]:
             # Action 0, the chord-length knots: scored already, for the observation (J0). Then
             # no draw of the policy's beat them, and the draws round them were round one's.
             best = (entry.j0, np.zeros_like(mean), entry.chord_knots, entry.chord_control_points)
