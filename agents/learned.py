@@ -417,10 +417,11 @@ class PPOSolver:
     scored in one batched call, and the knots with the lowest J are kept. ``samples=1`` is
     the deterministic policy alone (``ppo-greedy``).
 
-    First of all, the chord-length fit is scored: when its J is within ``certify`` of J's
-    lower bound (:func:`uav_spline_env.cost.lower_bound`, reached only by a straight track
-    clear of obstacles), no knot placement can improve it by more, and it is returned as it
-    is, without inference (a GA on such a problem converges within its first generations).
+    First of all (with ``samples > 1``), the chord-length fit is scored: when its J is within
+    ``certify`` of J's lower bound (:func:`uav_spline_env.cost.lower_bound`, reached only by
+    a straight track clear of obstacles), no knot placement can improve it by more, and it is
+    returned as it is, without inference (a GA on such a problem converges within its first
+    generations).
 
     Parameters
     ----------
@@ -443,7 +444,8 @@ class PPOSolver:
         Scale of the standard deviation in the second round, >= 0 (default 1).
     certify : float
         Relative distance to J's lower bound within which the chord-length fit is kept
-        without inference, >= 0; 0 never (default :data:`DEFAULT_CERTIFY`, 1 %).
+        without inference, >= 0; 0 never, nor with ``samples=1`` (the policy alone; default
+        :data:`DEFAULT_CERTIFY`, 1 %).
     """
 
     name: str = "ppo"
@@ -504,7 +506,8 @@ class PPOSolver:
         policy = self.policy
         policy.check_problem(problem)
         chord = fit_chord(problem)
-        if self.certify and float(chord[2].total[0]) <= (1 + self.certify) * lower_bound(problem):
+        if (self.certify and self.samples > 1
+                and float(chord[2].total[0]) <= (1 + self.certify) * lower_bound(problem)):
             return Spline(problem.full_knots(chord[0]), chord[1], problem.degree), 1
         entry, mean, std = policy.distribution(problem, chord)
 
@@ -558,7 +561,7 @@ class PPOSolver:
 def greedy_solver(**options: Any) -> PPOSolver:
     """``ppo-greedy``: the deterministic policy alone (one knot vector, no sampling, and no
     shortcut to the chord-length knots)."""
-    return PPOSolver(name="ppo-greedy", samples=1, certify=0.0, **options)
+    return PPOSolver(name="ppo-greedy", samples=1, **options)
 
 
 @dataclass(frozen=True)

@@ -124,9 +124,10 @@ def test_a_chord_fit_at_the_lower_bound_is_kept_without_inference(monkeypatch):
 
     monkeypatch.setattr(KnotPolicy, "distribution", no_inference)
     assert ppo.solve(clear).evaluations == 1
-    # The greedy policy is the policy alone, on every problem.
-    with pytest.raises(RuntimeError, match="inference"):
-        make_solver("ppo-greedy").solve(clear)
+    # The greedy policy is the policy alone, on every problem (as `uav-spline evaluate` runs it).
+    for greedy in (make_solver("ppo-greedy"), PPOSolver(samples=1)):
+        with pytest.raises(RuntimeError, match="inference"):
+            greedy.solve(clear)
 
 
 def test_decoding_settings_are_checked():
