@@ -619,8 +619,10 @@ class PPORefineSolver(_PolicyGuided):
                 return r, r.history, r.evaluations + 1
             spline, scored = self.placer.best_spline(problem, seeded_rng(seed))
             starts = [spline]
-            if self.include_chord:
-                starts.append(problem.spline_from_knots(problem.chord_knots()))
+            chord = problem.chord_knots()
+            # Unless ppo kept the chord knots themselves: refining them twice gains nothing.
+            if self.include_chord and not np.array_equal(spline.interior_knots, chord):
+                starts.append(problem.spline_from_knots(chord))
             results = [refine(problem, start, self.config) for start in starts]
             best = best_of(results)
             return best, best.history, scored + len(starts) - 1 + sum(r.evaluations

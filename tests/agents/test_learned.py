@@ -7,6 +7,7 @@ import re
 import numpy as np
 import pytest
 
+from agents import learned
 from agents.learned import (
     DEFAULT_POLICY_DIR,
     DEFAULT_REFINE_POLICY_DIR,
@@ -128,6 +129,24 @@ def test_a_chord_fit_at_the_lower_bound_is_kept_without_inference(monkeypatch):
     for greedy in (make_solver("ppo-greedy"), PPOSolver(samples=1)):
         with pytest.raises(RuntimeError, match="inference"):
             greedy.solve(clear)
+
+
+def test_refine_starts_once_from_the_chord_knots_when_ppo_kept_them(monkeypatch):
+    starts = []
+    real = learned.refine
+
+    def counted(problem, spline, config=None):
+        starts.append(spline.interior_knots)
+        return real(problem, spline, config)
+
+    monkeypatch.setattr(learned, "refine", counted)
+    clear = Problem.from_scenario(paper_like(11, n_obstacles=0))
+    sol = make_solver("ppo+refine").solve(clear)
+    assert len(starts) == 1 and sol.evaluation.collision_free
+    np.testing.assert_array_equal(starts[0], clear.chord_knots())
+    starts.clear()
+    make_solver("ppo+refine").solve(Problem.from_scenario(paper_like(11)))
+    assert len(starts) == 2  # the policy's knots, then the chord knots
 
 
 def test_decoding_settings_are_checked():
