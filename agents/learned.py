@@ -11,12 +11,11 @@
   within 1 % of J's lower bound (a straight track clear of obstacles) is kept without
   inference. ``ppo-greedy`` is the mean action alone.
 * ``ppo+refine`` — ``ppo``'s knots, then the curvature-aware refinement
-  (:func:`agents.refine.refine`). As in
-  ``ga+refine``, the chord-length knots are refined too (when ``ppo`` did not keep them) and
-  the better result kept (safe first), and if neither is safe the problem escalates to more
-  control points with chord knots (the policy is trained for a fixed count), then falls
-  back on the planner's track
-  and on the track split into short pieces (as ``ga+refine``: :func:`agents.refine.escalate`).
+  (:func:`agents.refine.refine`). As in ``ga+refine``, the chord-length knots are refined
+  too (when ``ppo`` did not keep them) and the better result kept (safe first), and if
+  neither is safe the problem escalates to more control points with chord knots (the policy
+  is trained for a fixed count), then falls back on the planner's track and on the track
+  split into short pieces (as ``ga+refine``: :func:`agents.refine.escalate`).
 * ``ppo+ga`` — "PPO-guided knot search": ``ppo``'s knots seed a short GA (10 % of the
   default budget: population 64, 10 generations).
 * ``ppo-refine-env`` — a closed-loop policy trained on ``UavSpline-v0``: from the chord-length
