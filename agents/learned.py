@@ -58,9 +58,10 @@ from agents.registry import SolverUnavailable
 from agents.solver import make_solution, seeded_rng
 from uav_spline_env.bspline import Spline
 from uav_spline_env.config import SplineConfig
-from uav_spline_env.cost import CostResult, lower_bound
+from uav_spline_env.cost import lower_bound
 from uav_spline_env.envs.scenario_source import (
     N_BINS,
+    ChordFit,
     PreparedScenario,
     fit_chord,
     prepare_problem,
@@ -77,6 +78,7 @@ from uav_spline_env.problem import Problem
 from uav_spline_env.solution import Solution
 
 __all__ = [
+    "CERTIFY_MIN_SAMPLES",
     "CHECKPOINT_NAME",
     "DEFAULT_CERTIFY",
     "DEFAULT_POLICY_DIR",
@@ -112,6 +114,9 @@ DEFAULT_TEMPERATURES = (2.0, 3.0)
 #: ``ppo`` keeps the chord-length knots, without inference, when their J is within this share
 #: of J's lower bound (:func:`uav_spline_env.cost.lower_bound`): no placement can gain more.
 DEFAULT_CERTIFY = 0.01
+#: Fewest cost samples for that shortcut: with fewer, J's trapezoidal length can fall short
+#: of the start-goal distance by more than ``DEFAULT_CERTIFY`` (the default is 256).
+CERTIFY_MIN_SAMPLES = 64
 #: Most draws in one solve: all are fitted and scored in one batch (~45 kB each).
 MAX_SAMPLES = 4096
 
@@ -207,7 +212,7 @@ class KnotPolicy:
     def distribution(
         self,
         problem: Problem,
-        chord_fit: tuple[np.ndarray, np.ndarray, CostResult] | None = None,
+        chord_fit: ChordFit | None = None,
     ) -> tuple[PreparedScenario, np.ndarray, np.ndarray]:
         """The env's observation of ``problem`` and the policy's Gaussian there.
 
@@ -412,16 +417,17 @@ class PPOSolver:
     standard deviation in turn (seeded by ``seed``); the last ``local_fraction`` of the
     ``samples`` (rounded down) are drawn in a second round around the first round's best
     action, at ``local_temperature`` times the standard deviation — unless that is the
-    chord-length knots: then none of the policy's placements improved on them, round one
-    already drew round them, and the solve ends there. Each round is fitted and
+    chord-length knots: then none of the policy's placements improved on them, and the solve
+    ends there (a little J traded for time). Each round is fitted and
     scored in one batched call, and the knots with the lowest J are kept. ``samples=1`` is
     the deterministic policy alone (``ppo-greedy``).
 
     First of all (with ``samples > 1``), the chord-length fit is scored: when its J is within
     ``certify`` of J's lower bound (:func:`uav_spline_env.cost.lower_bound`, reached only by
-    a straight track clear of obstacles), no knot placement can improve it by more, and it is
-    returned as it is, without inference (a GA on such a problem converges within its first
-    generations).
+    a straight track clear of obstacles), no knot placement can improve it by more (up to
+    the quadrature of the length; at least :data:`CERTIFY_MIN_SAMPLES` cost samples are
+    needed), and it is returned as it is, without inference (a GA on such a problem
+    converges within its first generations).
 
     Parameters
     ----------
@@ -506,9 +512,12 @@ class PPOSolver:
         policy = self.policy
         policy.check_problem(problem)
         chord = fit_chord(problem)
+        # The bound holds up to the quadrature of the curve's length: only with enough samples.
         if (self.certify and self.samples > 1
-                and float(chord[2].total[0]) <= (1 + self.certify) * lower_bound(problem)):
-            return Spline(problem.full_knots(chord[0]), chord[1], problem.degree), 1
+                and len(problem.sample_params) >= CERTIFY_MIN_SAMPLES
+                and float(chord.cost.total[0]) <= (1 + self.certify) * lower_bound(problem)):
+            return Spline(problem.full_knots(chord.knots), chord.control_points,
+                          problem.degree), 1
         entry, mean, std = policy.distribution(problem, chord)
 
         def score(draws: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
@@ -532,9 +541,11 @@ class PPOSolver:
         with_chord = self.chord and self.samples - n_local >= 2
         scored = len(draws) + with_chord
         if with_chord and entry.j0 < best[0]:
-            # Action 0, the chord-length knots: scored already, for the observation (J0). Then
-            # no draw of the policy's beat them, and the draws round them were round one's.
-            best = (entry.j0, np.zeros_like(mean), entry.chord_knots, entry.chord_control_points)
+            # Action 0, the chord-length knots: scored already, for the observation (J0). None
+            # of the policy's placements beat them, so there is none to search round: the
+            # second round is skipped, trading a little J for time (the README's figures).
+            best = (entry.j0, np.zeros_like(mean), entry.chord_knots,
+                    entry.chord_control_points.copy())  # not the observation's frozen array
             n_local = 0
         if n_local:
             # Round two, around the best placement: the policy's draws land near a good

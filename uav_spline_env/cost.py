@@ -316,11 +316,14 @@ def cost(
 def lower_bound(problem: Problem) -> float:
     """A lower bound of J over every curve from the problem's start to its goal.
 
-    Every term is >= 0, and the length term ``L / L_raw`` is at least the straight
-    start-goal distance over ``L_raw`` (up to the quadrature of ``L``, far below 1e-3 with
-    the cost's samples), so ``J >= w_l |p_W - p_1| / L_raw``. It is reached only where the
-    raw track is straight and clear of obstacles: a spline within a per cent of it has no
-    more than that per cent left for any knot placement to gain.
+    Every term is >= 0, and the exact length of a curve from the track's first waypoint
+    ``p_1`` to its last ``p_W`` (where the pinned fit starts and ends) is at least
+    ``|p_W - p_1|``, so ``J >= w_l |p_W - p_1| / L_raw``. J's ``L`` is a trapezoidal sum,
+    though: with the default 256 samples it stays within about 1e-4 of the exact length for
+    a chord-length fit, but a straight curve with clustered knots (an uneven speed) can
+    score up to about 1 % below the bound, and with few samples more. It is reached only
+    where the raw track is straight and clear of obstacles: a spline within a per cent of
+    it has about that per cent left for any knot placement to gain.
 
     Returns
     -------

@@ -22,6 +22,7 @@ so is ``inputs``, the digest ``uav-spline compare`` checks before reusing a file
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import dataclass, field, fields
 
@@ -71,7 +72,13 @@ class Solution:
     inputs: str | None = None
 
     def to_dict(self) -> dict:
-        """The JSON-ready solution-file mapping."""
+        """The JSON-ready solution-file mapping (strict JSON: see the module docs).
+
+        Raises
+        ------
+        ValueError
+            A NaN or an infinity where the format has none; the message names the field.
+        """
         metrics = self.evaluation.metrics.as_dict()
         metrics["compute_time_s"] = float(self.compute_time_s)
         data = {
@@ -82,15 +89,18 @@ class Solution:
             "knots": [float(v) for v in self.spline.knots],
             "control_points": [[float(v) for v in p] for p in self.spline.control_points],
             "metrics": {
-                k: (bool(v) if isinstance(v, bool | np.bool_) else _json_number(v, k))
+                k: (bool(v) if isinstance(v, bool | np.bool_)
+                    else _json_number(v, f"metrics.{k}", inf_as_null=k == "min_clearance_m"))
                 for k, v in metrics.items()
             },
             "cost": {
-                "total": float(self.evaluation.total),
-                "terms": {k: float(v) for k, v in self.evaluation.terms.items()},
+                "total": _json_number(self.evaluation.total, "cost.total"),
+                "terms": {k: _json_number(v, f"cost.terms.{k}")
+                          for k, v in self.evaluation.terms.items()},
             },
             "evaluations": int(self.evaluations),
-            "history": [_json_number(v, "history") for v in self.history],
+            "history": [_json_number(v, f"history[{i}]", inf_as_null=True)
+                        for i, v in enumerate(self.history)],
         }
         if self.inputs is not None:
             data["inputs"] = self.inputs
@@ -123,8 +133,11 @@ class Solution:
                 if not isinstance(m[f.name], bool):
                     raise ValueError(f"metrics.{f.name}: must be true or false, got "
                                      f"{m[f.name]!r}")
-            elif f.name == "min_clearance_m" and m[f.name] is None:
-                m[f.name] = np.inf  # no obstacle
+            elif f.name == "min_clearance_m":
+                # null: no obstacle (+inf; files before the format was strict wrote Infinity).
+                value = m[f.name]
+                m[f.name] = np.inf if value is None else _number(value, f"metrics.{f.name}",
+                                                                 inf_ok=True)
             else:
                 m[f.name] = _number(m[f.name], f"metrics.{f.name}")
         metrics = Metrics(**m)
@@ -153,27 +166,32 @@ class Solution:
             compute_time_s=compute_time,
             evaluations=_integer(data.get("evaluations", 0), "evaluations", least=0),
             seed=None if seed is None else _integer(seed, "seed"),
-            history=tuple(np.inf if v is None else _number(v, f"history[{i}]")
+            history=tuple(np.inf if v is None else _number(v, f"history[{i}]", inf_ok=True)
                           for i, v in enumerate(data.get("history", ()))),
             inputs=inputs,
         )
 
 
-def _json_number(value: float, name: str) -> float | None:
-    """``value`` as a float for the file: ``None`` (``null``) for +inf, where the format
-    allows it (``min_clearance_m``, ``history``); the writer refuses any other non-finite
-    value."""
+def _json_number(value: float, name: str, inf_as_null: bool = False) -> float | None:
+    """``value`` as a finite float for the file, or ``None`` (``null``) for +inf where
+    ``inf_as_null``; ValueError naming ``name`` for any other NaN or infinity."""
     v = float(value)
-    if v == np.inf and name in ("min_clearance_m", "history"):
+    if math.isfinite(v):
+        return v
+    if v == math.inf and inf_as_null:
         return None
-    return v
+    raise ValueError(f"{name}: must be finite to be written, got {v!r}")
 
 
-def _number(value: object, name: str) -> float:
-    """``value`` as a float if it is a JSON number (not a string or a boolean)."""
+def _number(value: object, name: str, inf_ok: bool = False) -> float:
+    """``value`` as a float if it is a finite JSON number (not a string, a boolean, NaN or
+    an infinity; +inf too where ``inf_ok``)."""
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ValueError(f"{name}: must be a number, got {value!r}")
-    return float(value)
+    v = float(value)
+    if not (math.isfinite(v) or (inf_ok and v == math.inf)):
+        raise ValueError(f"{name}: must be finite, got {v!r}")
+    return v
 
 
 def _integer(value: object, name: str, least: int | None = None) -> int:

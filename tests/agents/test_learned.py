@@ -93,6 +93,14 @@ def test_second_round_searches_around_the_first_rounds_best(test_problems, cost_
     assert single.best_knots(p, np.random.default_rng(5))[1] == 48
 
 
+def test_no_shortcut_when_the_cost_samples_too_few_for_the_bound():
+    # With 32 cost samples the trapezoidal length may fall short of the bound by over 1 %.
+    coarse = CostConfig(n_samples=32, samples_per_span=1)
+    clear = Problem.from_scenario(paper_like(11, n_obstacles=0), cost_config=coarse)
+    assert len(clear.sample_params) < 64
+    assert make_solver("ppo").solve(clear).evaluations > 1
+
+
 def test_no_second_round_round_the_chord_knots(cost_batches):
     # An empty airspace with the shortcut off: none of the policy's 26 placements beats the
     # chord-length knots, so the solve ends after round one.
@@ -101,6 +109,7 @@ def test_no_second_round_round_the_chord_knots(cost_batches):
     spline, scored = solver.best_spline(clear, np.random.default_rng(0))
     assert [len(b) for b in cost_batches] == [26] and scored == 27
     np.testing.assert_array_equal(spline.interior_knots, clear.chord_knots())
+    assert spline.control_points.flags.writeable  # a copy, not the observation's array
 
 
 def test_a_chord_fit_at_the_lower_bound_is_kept_without_inference(monkeypatch):
@@ -109,7 +118,7 @@ def test_a_chord_fit_at_the_lower_bound_is_kept_without_inference(monkeypatch):
     ppo = make_solver("ppo")
     sol = ppo.solve(clear)
     chord = make_solver("chord").solve(clear)
-    assert sol.evaluations == 1
+    assert sol.evaluations == 1 and sol.spline.control_points.flags.writeable
     np.testing.assert_array_equal(sol.spline.knots, chord.spline.knots)
     np.testing.assert_allclose(sol.spline.control_points, chord.spline.control_points)
     # Without the shortcut the policy samples its placements, and gains under 1 %.

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from uav_spline_env.bspline import Spline
+from uav_spline_env.config import CostConfig, CostWeights
 from uav_spline_env.cost import (
     TERMS,
     cost,
@@ -166,3 +167,20 @@ def test_the_lower_bound_is_tight_for_a_straight_clear_track():
     # A track with a detour: its straight start-goal distance is shorter than the track.
     bent = Problem.from_scenario(paper_like(7))
     assert lower_bound(bent) < bent.cost_config.weights.length
+
+
+def test_the_bound_holds_to_the_quadrature_for_straight_curves_with_uneven_knots():
+    # The least-J curves under the length term alone: on the straight start-goal line, the
+    # control points in order, the knots clustered (an uneven speed, which the trapezoidal
+    # length underrates most; the other terms would add far more than it loses).
+    weights = CostWeights(data=0, curvature=0, dynamics=0, knots=0, obstacle=0)
+    p = Problem.from_scenario(paper_like(7, n_obstacles=0),
+                              cost_config=dataclasses.replace(CostConfig(), weights=weights))
+    rng = np.random.default_rng(0)
+    start, goal = p.waypoints[0], p.waypoints[-1]
+    interior = p.repair(np.sort(rng.beta(0.3, 0.3, (256, p.n_interior)), axis=1))
+    s = np.sort(rng.uniform(0, 1, (256, p.n_control)), axis=1)
+    s[:, 0], s[:, -1] = 0.0, 1.0
+    c = start + s[..., None] * (goal - start)
+    j = cost(p, p.full_knots(interior), c, p.degree).total
+    assert 0.99 * lower_bound(p) <= j.min() < lower_bound(p)  # the documented 1 %

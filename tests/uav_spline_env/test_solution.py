@@ -112,6 +112,33 @@ def test_a_nan_the_format_has_no_place_for_is_refused_and_nothing_written(soluti
     bad = dataclasses.replace(solution, evaluation=dataclasses.replace(solution.evaluation,
                                                                        total=float("nan")))
     path = tmp_path / "bad.json"
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=re.escape("cost.total: must be finite")):
         write_solution(path, bad)
     assert not path.exists() and not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda t: t.replace('"total": ', '"total": NaN, "x": ', 1), "cost.total: must be finite"),
+        (lambda t: t.replace('"length_m": ', '"length_m": -Infinity, "x": ', 1),
+         "metrics.length_m: must be finite"),
+        (lambda t: t.replace('"min_clearance_m": ', '"min_clearance_m": -Infinity, "x": ', 1),
+         "metrics.min_clearance_m: must be finite"),
+    ],
+)
+def test_a_nan_or_infinity_read_is_refused_naming_the_field(solution, tmp_path, edit, message):
+    path = tmp_path / "sol.json"
+    write_solution(path, solution)
+    path.write_text(edit(path.read_text()))
+    with pytest.raises(SolutionError, match=re.escape(message)):
+        read_solution(path)
+
+
+def test_an_older_file_with_infinity_still_reads(solution, tmp_path):
+    # Before the format was strict, a clearance to no obstacle was written as Infinity.
+    path = tmp_path / "old.json"
+    write_solution(path, solution)
+    text = re.sub(r'"min_clearance_m": [^,]+', '"min_clearance_m": Infinity', path.read_text())
+    path.write_text(text)
+    assert read_solution(path).evaluation.metrics.min_clearance_m == np.inf

@@ -27,7 +27,7 @@ from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Union
+from typing import NamedTuple, Union
 
 import numpy as np
 from numba import njit
@@ -43,6 +43,7 @@ __all__ = [
     "GAP_FEATURES",
     "N_BINS",
     "PATH_FEATURES",
+    "ChordFit",
     "SPLINE_FEATURES",
     "PreparedScenario",
     "ScenarioLike",
@@ -438,16 +439,13 @@ def _build(
 
 
 def prepare_problem(
-    problem: Problem,
-    n_bins: int = N_BINS,
-    chord_fit: tuple[np.ndarray, np.ndarray, CostResult] | None = None,
+    problem: Problem, n_bins: int = N_BINS, chord_fit: ChordFit | None = None
 ) -> PreparedScenario:
     """The :class:`PreparedScenario` of an existing problem (not cached).
 
     What a solver that uses an env's observation needs (e.g. a learned knot policy).
-    ``chord_fit`` is the chord-length fit when already at hand: ``(interior knots (q,),
-    control points (n, 3), problem.cost(..., samples=True) of that spline)``
-    (:func:`fit_chord`).
+    ``chord_fit`` is the problem's :func:`fit_chord` when already at hand; its arrays are
+    kept in the result, and made read-only.
     """
     scenario = problem.scenario
     knots, c, res = chord_fit if chord_fit is not None else fit_chord(problem)
@@ -481,13 +479,30 @@ def prepare_problem(
     )
 
 
-def fit_chord(problem: Problem) -> tuple[np.ndarray, np.ndarray, CostResult]:
-    """The chord-length knots, their pinned least-squares control points and that spline's
-    ``problem.cost(..., samples=True)``: shapes ``(q,)``, ``(n, 3)``."""
+class ChordFit(NamedTuple):
+    """A problem's chord-length fit (:func:`fit_chord`).
+
+    Attributes
+    ----------
+    knots : ndarray, shape (q,)
+        The chord-length interior knots.
+    control_points : ndarray, shape (n, 3)
+        Their pinned least-squares control points, m.
+    cost : CostResult
+        ``problem.cost(..., samples=True)`` of that spline.
+    """
+
+    knots: np.ndarray
+    control_points: np.ndarray
+    cost: CostResult
+
+
+def fit_chord(problem: Problem) -> ChordFit:
+    """The chord-length knots, their pinned least-squares fit and its cost with samples."""
     knots = problem.chord_knots()
     full = problem.full_knots(knots)
     c = problem.fit(knots, full)
-    return knots, c, problem.cost(full, c, samples=True)
+    return ChordFit(knots, c, problem.cost(full, c, samples=True))
 
 
 _CACHE: OrderedDict[tuple, PreparedScenario] = OrderedDict()
