@@ -118,14 +118,6 @@ def menger_curvature(points: np.ndarray) -> np.ndarray:
     return k
 
 
-def _knot_term(knots: np.ndarray, degree: int) -> np.ndarray:
-    n = knots.shape[-1] - degree - 1
-    # Spans of a clamped vector on [0, 1] sum to 1, so their mean is 1 / (n - degree).
-    spans = knots[..., degree + 1 : n + 1] - knots[..., degree:n]
-    r = np.log(np.maximum(spans, 1e-12) * (n - degree))
-    return np.einsum("...i,...i->...", r, r) * (1.0 / r.shape[-1])
-
-
 def _terms_from_samples(
     problem: Problem,
     points: np.ndarray,
@@ -143,20 +135,17 @@ def _terms_from_samples(
 
     ``along`` = ``(points, ds)`` where the obstacle term is integrated instead of at
     ``points`` (a polyline: its curvature sits at its vertices, its clearance along its
-    segments). The per-sample integrands are summed by a compiled kernel
-    (:func:`_integrals`): for one spline, numpy's per-call overhead on ~40 small calls would
-    cost ten times the arithmetic.
+    segments). The per-sample integrands are summed, and the terms normalised and weighted,
+    by compiled kernels (:func:`_integrals`, :func:`_term_table`): for one spline, numpy's
+    per-call overhead on ~40 small calls would cost ten times the arithmetic.
     """
     cfg = problem.cost_config
     m = cfg.clearance_margin_m
-    P, S = ds.shape
-    L = ds.sum(axis=-1)
-    dev = at_waypoints - problem.waypoints
-    sq_dev = np.einsum("...i,...i->...", dev, dev)
+    P = ds.shape[0]
     points_o, ds_o = (points, ds) if along is None else along
     clearance = problem.band.distance(points_o)
     bounds = problem.scenario.bounds_distance(points_o)
-    integral = np.empty((P, 3))
+    sums = np.empty((P, 4))
     _integrals(
         ds,
         kappa,
@@ -169,19 +158,14 @@ def _terms_from_samples(
         problem.scenario.buffer + m,
         1.0 / m,
         1.0 / cfg.airspace_scale_m,
-        integral,
+        problem.curvature_norm,
+        sums,
     )
-    table = np.column_stack(_normalised_terms(
-        problem,
-        sq_dev.sum(axis=-1),
-        sq_dev.shape[-1],
-        integral[:, 0] * problem.curvature_norm,
-        integral[:, 1] / np.maximum(L, 1e-9),
-        L,
-        _knot_term(knots, degree),
-        integral[:, 2] * (1.0 / m),
-    ))
-    total = table @ problem.weight_vector
+    sq_dev = np.empty(at_waypoints.shape[:2])
+    table, total = np.empty((P, len(TERMS))), np.empty(P)
+    _term_table(at_waypoints, problem.waypoints, sums, knots, degree,
+                1.0 / (len(problem.waypoints) * cfg.data_scale_m**2), 1.0 / problem.raw_length_m,
+                problem.weight_vector, sq_dev, table, total)
     terms = {name: table[:, i] for i, name in enumerate(TERMS)}
     extra = None
     if samples:
@@ -197,16 +181,43 @@ def _terms_from_samples(
     return CostResult(total=total, terms=terms, samples=extra)
 
 
-def _normalised_terms(problem, sq_dev, n_waypoints, curvature, dynamics, length_m, knots,
-                      obstacle):
-    """The normalised terms in :data:`TERMS` order, from their sums (arrays or floats).
+@njit(cache=True, error_model="numpy")
+def _term_table(at_waypoints, waypoints, sums, knots, degree, inv_data, inv_raw_length,
+                weights, sq_dev, table, total):
+    """J's normalised terms (:data:`TERMS` order) into ``table`` ``(P, 6)`` and J into
+    ``total`` ``(P,)``; the squared waypoint deviations, m^2, into ``sq_dev`` ``(P, W)``.
 
-    ``sq_dev`` is the sum of the squared waypoint deviations, m^2. ``curvature``,
-    ``dynamics`` and ``obstacle`` arrive normalised (by the kernel that integrated them); the
-    data, length and knot terms are normalised here.
+    ``at_waypoints`` ``(P, W, 3)`` is each curve at the waypoints' parameters; ``sums``
+    ``(P, 4)`` the normalised curvature, dynamics and obstacle terms and the length ``L``, m
+    (:func:`_integrals`, or the gradient's kernel); ``knots`` ``(P, m)`` the full knot
+    vectors; ``inv_data`` = ``1 / (W data_scale^2)``, ``inv_raw_length`` = ``1 / L_raw``.
     """
-    data = sq_dev * (1.0 / (n_waypoints * problem.cost_config.data_scale_m**2))
-    return (data, curvature, dynamics, length_m * (1.0 / problem.raw_length_m), knots, obstacle)
+    P, W = sq_dev.shape
+    n = knots.shape[1] - degree - 1
+    spans = n - degree
+    for p in range(P):
+        sq = 0.0
+        for w in range(W):
+            dx = at_waypoints[p, w, 0] - waypoints[w, 0]
+            dy = at_waypoints[p, w, 1] - waypoints[w, 1]
+            dz = at_waypoints[p, w, 2] - waypoints[w, 2]
+            sq_dev[p, w] = dx * dx + dy * dy + dz * dz
+            sq += sq_dev[p, w]
+        # Spans of a clamped vector on [0, 1] sum to 1, so their mean is 1 / (n - degree).
+        k = 0.0
+        for j in range(degree, n):
+            r = math.log(max(knots[p, j + 1] - knots[p, j], 1e-12) * spans)
+            k += r * r
+        table[p, 0] = sq * inv_data
+        table[p, 1] = sums[p, 0]
+        table[p, 2] = sums[p, 1]
+        table[p, 3] = sums[p, 3] * inv_raw_length
+        table[p, 4] = k / spans
+        table[p, 5] = sums[p, 2]
+        t = 0.0
+        for i in range(table.shape[1]):
+            t += table[p, i] * weights[i]
+        total[p] = t
 
 
 @njit(cache=True, error_model="numpy")
@@ -241,20 +252,23 @@ def _kinematics(V, A, weights, v_cruise, ds, kappa, vel, acc):
 
 
 @njit(cache=True, error_model="numpy")
-def _integrals(ds, kappa, vel, acc, ds_o, clearance, bounds, scale, reach, inv_m, inv_a, out):
-    """``int kappa^2 ds``, the dynamics integral and the obstacle integral, ``(P, 3)``.
+def _integrals(ds, kappa, vel, acc, ds_o, clearance, bounds, scale, reach, inv_m, inv_a,
+               curvature_norm, out):
+    """The curvature, dynamics and obstacle terms, normalised, and the length ``L``: ``(P, 4)``.
 
-    Dynamics: ``relu(scale_i * value_i + offset_i)^2`` summed over the rows speed / v_max,
-    acceleration / a_max, curvature / kappa_max (offset -1) and 1 - speed / v_min.
+    Curvature: ``int kappa^2 ds * curvature_norm``. Dynamics: ``relu(scale_i * value_i +
+    offset_i)^2`` over the rows speed / v_max, acceleration / a_max, curvature / kappa_max
+    (offset -1) and 1 - speed / v_min, integrated over ``ds`` and divided by ``L``.
     Obstacle: ``x^2 (1 + x^2)`` of the buffer-band depth ``relu(reach - d) / m`` plus the same
     of the airspace depth ``relu(-d_bounds) / a``, over its own samples (weights ``ds_o``,
-    ``(P, S_o)``): a cubic's are the same, a polyline's lie along its segments.
+    ``(P, S_o)``: a cubic's are the same, a polyline's lie along its segments), over ``m``.
     """
     P, S = ds.shape
     for p in range(P):
-        c, y, o = 0.0, 0.0, 0.0
+        c, y, o, L = 0.0, 0.0, 0.0, 0.0
         for s in range(S):
             w = ds[p, s]
+            L += w
             k, v = kappa[p, s], vel[p, s]
             c += k * k * w
             r0 = max(v * scale[0] - 1.0, 0.0)
@@ -267,7 +281,10 @@ def _integrals(ds, kappa, vel, acc, ds_o, clearance, bounds, scale, reach, inv_m
             b = max(-bounds[p, s], 0.0) * inv_a
             x, b = x * x, b * b
             o += (x * (1.0 + x) + b * (1.0 + b)) * ds_o[p, s]
-        out[p, 0], out[p, 1], out[p, 2] = c, y, o
+        out[p, 0] = c * curvature_norm
+        out[p, 1] = y / max(L, 1e-9)
+        out[p, 2] = o * inv_m
+        out[p, 3] = L
 
 
 def cost(
@@ -410,22 +427,16 @@ def cost_and_gradient(
         gV,
         gA,
     )
-    curvature, dynamics, obstacle, L = sums
     dev = Xw - problem.waypoints
     gXw = w.data * 2.0 * dev / (len(dev) * cfg.data_scale_m**2)
-    terms = _normalised_terms(
-        problem,
-        float((dev * dev).sum()),
-        len(dev),
-        curvature,
-        dynamics,
-        L,
-        float(_knot_term(np.asarray(knots, dtype=float), problem.degree)),
-        obstacle,
-    )
-    total = sum(float(wi) * t for wi, t in zip(problem.weight_vector, terms, strict=True))
+    total = np.empty(1)
+    _term_table(Xw[None], problem.waypoints, sums[None],
+                np.ascontiguousarray(knots, dtype=float)[None], problem.degree,
+                1.0 / (len(dev) * cfg.data_scale_m**2), 1.0 / problem.raw_length_m,
+                problem.weight_vector, np.empty((1, len(dev))), np.empty((1, len(TERMS))),
+                total)
     grad = B0.T @ gX + B1.T @ gV + B2.T @ gA + Bw.T @ gXw
-    return float(total), grad
+    return float(total[0]), grad
 
 
 @njit(cache=True, error_model="numpy")
