@@ -516,8 +516,7 @@ class PPOSolver:
         if (self.certify and self.samples > 1
                 and len(problem.sample_params) >= CERTIFY_MIN_SAMPLES
                 and float(chord.cost.total[0]) <= (1 + self.certify) * lower_bound(problem)):
-            return Spline(problem.full_knots(chord.knots), chord.control_points,
-                          problem.degree), 1
+            return Spline(chord.full_knots, chord.control_points, problem.degree), 1
         entry, mean, std = policy.distribution(problem, chord)
 
         def score(draws: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
@@ -630,10 +629,11 @@ class PPORefineSolver(_PolicyGuided):
                 return r, r.history, r.evaluations + 1
             spline, scored = self.placer.best_spline(problem, seeded_rng(seed))
             starts = [spline]
-            chord = problem.chord_knots()
-            # Unless ppo kept the chord knots themselves: refining them twice gains nothing.
-            if self.include_chord and not np.array_equal(spline.interior_knots, chord):
-                starts.append(problem.spline_from_knots(chord))
+            if self.include_chord:
+                chord = problem.chord_knots()
+                # Unless ppo kept the chord knots themselves: refining them twice gains nothing.
+                if not np.array_equal(spline.interior_knots, chord):
+                    starts.append(problem.spline_from_knots(chord))
             results = [refine(problem, start, self.config) for start in starts]
             best = best_of(results)
             return best, best.history, scored + len(starts) - 1 + sum(r.evaluations

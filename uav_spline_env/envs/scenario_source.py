@@ -448,8 +448,7 @@ def prepare_problem(
     kept in the result, and made read-only.
     """
     scenario = problem.scenario
-    knots, c, res = chord_fit if chord_fit is not None else fit_chord(problem)
-    full = problem.full_knots(knots)
+    knots, full, c, res = chord_fit if chord_fit is not None else fit_chord(problem)
     j0 = float(res.total[0])
     if not (np.isfinite(j0) and j0 > 0):
         raise RuntimeError(f"{scenario.name}: chord fit has invalid cost J0={j0!r}")
@@ -486,6 +485,8 @@ class ChordFit(NamedTuple):
     ----------
     knots : ndarray, shape (q,)
         The chord-length interior knots.
+    full_knots : ndarray, shape (q + 2 degree + 2,)
+        The same, clamped.
     control_points : ndarray, shape (n, 3)
         Their pinned least-squares control points, m.
     cost : CostResult
@@ -493,6 +494,7 @@ class ChordFit(NamedTuple):
     """
 
     knots: np.ndarray
+    full_knots: np.ndarray
     control_points: np.ndarray
     cost: CostResult
 
@@ -502,7 +504,7 @@ def fit_chord(problem: Problem) -> ChordFit:
     knots = problem.chord_knots()
     full = problem.full_knots(knots)
     c = problem.fit(knots, full)
-    return ChordFit(knots, c, problem.cost(full, c, samples=True))
+    return ChordFit(knots, full, c, problem.cost(full, c, samples=True))
 
 
 _CACHE: OrderedDict[tuple, PreparedScenario] = OrderedDict()
