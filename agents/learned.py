@@ -7,9 +7,11 @@
   chord-length knots (action 0) and 25 draws from it (at 2 and 3 times its standard
   deviation in turn) are scored in one batched fit-and-cost call, then 13 draws around the
   best of them (at its standard deviation) unless that is the chord-length knots, and the
-  lowest J is kept (sampling decoding, as learned routing heuristics do). A chord-length fit
-  within 1 % of J's lower bound (a straight track clear of obstacles) is kept without
-  inference. ``ppo-greedy`` is the mean action alone.
+  lowest J is kept (sampling decoding, as learned routing heuristics do). Where that spline
+  still cuts into an obstacle's buffer, up to two rounds of knot warping
+  (:mod:`agents.warp`) gather its knots there. A chord-length fit within 1 % of J's lower
+  bound (a straight track clear of obstacles) is kept without inference. ``ppo-greedy`` is
+  the mean action alone.
 * ``ppo+refine`` — ``ppo``'s knots, then the curvature-aware refinement
   (:func:`agents.refine.refine`). As in ``ga+refine``, the chord-length knots are refined
   too (when ``ppo`` did not keep them) and the better result kept (safe first), and if
@@ -56,6 +58,7 @@ from agents.refine import (
 )
 from agents.registry import SolverUnavailable
 from agents.solver import make_solution, seeded_rng
+from agents.warp import DEFAULT_WARP_ROUNDS, warp_search
 from uav_spline_env.bspline import Spline
 from uav_spline_env.config import SplineConfig
 from uav_spline_env.cost import lower_bound
@@ -419,8 +422,13 @@ class PPOSolver:
     action, at ``local_temperature`` times the standard deviation — unless that is the
     chord-length knots: then none of the policy's placements improved on them, and the solve
     ends there (a little J traded for time). Each round is fitted and
-    scored in one batched call, and the knots with the lowest J are kept. ``samples=1`` is
-    the deterministic policy alone (``ppo-greedy``).
+    scored in one batched call, and the knots with the lowest J are kept. Then, where that
+    spline breaks the clearance band (or leaves the airspace), up to ``warp_rounds`` rounds
+    of knot warping (:func:`agents.warp.warp_search`): its knots gathered where it does so,
+    in several ways scored in one batch, the best kept while it lowers J. More knots where
+    the fit cuts a corner of the collision-free track let it follow the track there; the
+    policy's placement says where the knots should be elsewhere. ``samples=1`` is the
+    deterministic policy alone (``ppo-greedy``), without warping.
 
     First of all (with ``samples > 1``), the chord-length fit is scored: when its J is within
     ``certify`` of J's lower bound (:func:`uav_spline_env.cost.lower_bound`, reached only by
@@ -452,6 +460,9 @@ class PPOSolver:
         Relative distance to J's lower bound within which the chord-length fit is kept
         without inference, >= 0; 0 never, nor with ``samples=1`` (the policy alone; default
         :data:`DEFAULT_CERTIFY`, 1 %).
+    warp_rounds : int
+        Rounds of knot warping after the draws, >= 0 (default
+        :data:`agents.warp.DEFAULT_WARP_ROUNDS`, 2; 0 none).
     """
 
     name: str = "ppo"
@@ -462,6 +473,7 @@ class PPOSolver:
     local_fraction: float = 1 / 3
     local_temperature: float = 1.0
     certify: float = DEFAULT_CERTIFY
+    warp_rounds: int = DEFAULT_WARP_ROUNDS
     policy: KnotPolicy = field(init=False, repr=False, compare=False)
     _scales: np.ndarray = field(init=False, repr=False, compare=False)
     _n_local: int = field(init=False, repr=False, compare=False)
@@ -481,6 +493,9 @@ class PPOSolver:
             raise ValueError(f"local_fraction must be in [0, 1), local_temperature and certify "
                              f">= 0, got {self.local_fraction!r}, {self.local_temperature!r} "
                              f"and {self.certify!r}")
+        if int(self.warp_rounds) != self.warp_rounds or self.warp_rounds < 0:
+            raise ValueError(f"warp_rounds must be an integer >= 0, got {self.warp_rounds!r}")
+        object.__setattr__(self, "warp_rounds", int(self.warp_rounds))
         object.__setattr__(self, "temperatures", temps)
         n_local = int(self.samples * self.local_fraction)
         n_first = self.samples - n_local
@@ -519,15 +534,16 @@ class PPOSolver:
             return Spline(chord.full_knots, chord.control_points, problem.degree), 1
         entry, mean, std = policy.distribution(problem, chord)
 
-        def score(draws: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-            """The lowest J of a batch of draws, with its draw, knots and control points."""
+        def score(draws: np.ndarray) -> tuple:
+            """The lowest J of a batch of draws, with its draw, knots, control points and
+            per-sample shares of the obstacle term."""
             actions = policy.squash(draws)
             cand = knots_from_action(problem, actions, policy.alpha, base_knots=entry.chord_knots)
-            res, c = problem.cost_of_knots(cand)
+            res, c = problem.cost_of_knots(cand, samples=True)
             i = int(np.argmin(res.total))
             # Searched around next: PPO's action as the env clips it, SAC's draw before tanh.
             centre = draws[i] if policy.algo == "sac" else actions[i]
-            return float(res.total[i]), centre, cand[i], c[i]
+            return float(res.total[i]), centre, cand[i], c[i], res.samples["obstacle"][i]
 
         n_local = self._n_local
         # Round one: the mean action (scale 0), then draws at the temperatures in turn.
@@ -544,7 +560,8 @@ class PPOSolver:
             # of the policy's placements beat them, so there is none to search round: the
             # second round is skipped, trading a little J for time (the README's figures).
             best = (entry.j0, np.zeros_like(mean), entry.chord_knots,
-                    entry.chord_control_points.copy())  # not the observation's frozen array
+                    entry.chord_control_points.copy(),  # not the observation's frozen array
+                    chord.cost.samples["obstacle"][0])
             n_local = 0
         if n_local:
             # Round two, around the best placement: the policy's draws land near a good
@@ -553,8 +570,10 @@ class PPOSolver:
                 (n_local, mean.size))
             best = min(best, score(local), key=lambda r: r[0])
             scored += n_local
+        warped = warp_search(problem, best[2], best[3], best[0], best[4], self.warp_rounds)
         # The batch's own fit: refitting the winner would give the same control points.
-        return Spline(problem.full_knots(best[2]), best[3], problem.degree), scored
+        spline = Spline(problem.full_knots(warped.knots), warped.control_points, problem.degree)
+        return spline, scored + warped.evaluations
 
     def best_knots(self, problem: Problem, rng: np.random.Generator) -> tuple[np.ndarray, int]:
         """The interior knots of :meth:`best_spline`, and how many placements were scored."""

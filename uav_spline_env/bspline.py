@@ -34,6 +34,7 @@ __all__ = [
     "repair_knots",
     "rescale_gaps",
     "uniform_knots",
+    "warp_knots",
 ]
 
 #: Relative weight of the second-difference regulariser in :func:`fit_control_points`; scaled
@@ -507,6 +508,105 @@ def rescale_gaps(gaps: np.ndarray, scale: np.ndarray, min_gap: float) -> np.ndar
     out = np.empty((len(scale), q))
     _rescale_gaps(gaps, scale, float(min_gap), out)
     return out
+
+
+
+def warp_knots(
+    interior: np.ndarray, density: np.ndarray, widths: np.ndarray, gains: np.ndarray
+) -> np.ndarray:
+    """Interior knots moved towards where a density on [0, 1] lies, for every width and gain.
+
+    The knots of row ``(w, g)`` are the quantiles ``i / (q + 1)``, ``i = 1..q``, of
+    ``(G + g B) / (1 + g)``, where ``G`` is the distribution whose quantiles are the given
+    knots (uniform within each span, so gain 0 returns them up to rounding) and ``B`` that
+    of ``density``
+    smoothed by a Gaussian of standard deviation ``w / (q + 1)`` (``w`` in mean spans): the
+    higher the gain, the more knots gather where the density is, while the rest keep their
+    order and relative spacing.
+
+    Parameters
+    ----------
+    interior : ndarray, shape (q,)
+        Increasing interior knots in (0, 1).
+    density : ndarray, shape (S,)
+        Non-negative weights at ``S >= 2`` uniform parameters ``linspace(0, 1, S)``, not all 0.
+    widths, gains : ndarray, shape (W,) and (G,)
+        Smoothing widths, in mean knot spans (> 0), and gains (>= 0).
+
+    Returns
+    -------
+    ndarray, shape (W * G, q)
+        Non-decreasing knots in [0, 1], widths outermost; not repaired
+        (:func:`repair_knots`).
+    """
+    interior = np.ascontiguousarray(interior, dtype=float)
+    density = np.ascontiguousarray(density, dtype=float)
+    widths = np.ascontiguousarray(np.atleast_1d(widths), dtype=float)
+    gains = np.ascontiguousarray(np.atleast_1d(gains), dtype=float)
+    if density.ndim != 1 or len(density) < 2 or not (density >= 0).all() or not density.any():
+        raise ValueError("density must be (S >= 2,) non-negative and not all 0")
+    if not ((widths > 0).all() and (gains >= 0).all()):
+        raise ValueError(f"widths must be > 0 and gains >= 0, got {widths} and {gains}")
+    out = np.empty((len(widths) * len(gains), len(interior)))
+    _warp_knots(interior, density, widths, gains, out)
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _warp_knots(interior, density, widths, gains, out):
+    S, q = len(density), len(interior)
+    du = 1.0 / (S - 1)
+    # Breakpoints: the samples and the knots, merged. Between two, both distributions are
+    # linear (G exactly, B as sampled), so the quantiles are exact and gain 0 gives the knots.
+    x = np.empty(S + q)
+    G = np.empty(S + q)
+    at = np.empty(S + q)  # position in samples, for interpolating B
+    j, n = 0, 0
+    for s in range(S):
+        u = s * du
+        while j < q and interior[j] <= u:
+            x[n], G[n], at[n] = interior[j], (j + 1) / (q + 1), interior[j] / du
+            j += 1
+            n += 1
+        lo = 0.0 if j == 0 else interior[j - 1]
+        hi = 1.0 if j == q else interior[j]
+        x[n], G[n], at[n] = u, (j + (u - lo) / max(hi - lo, 1e-300)) / (q + 1), s
+        n += 1
+    bump, B = np.zeros(S), np.empty(S)
+    Bx = np.empty(S + q)
+    row = 0
+    for wi in range(len(widths)):
+        w = widths[wi] / (q + 1)
+        half = int(math.ceil(3.0 * w / du))
+        kern = np.empty(2 * half + 1)
+        for k in range(-half, half + 1):
+            kern[k + half] = math.exp(-0.5 * (k * du / w) ** 2)
+        bump[:] = 0.0
+        for s in range(S):  # scattered: the density is mostly 0
+            if density[s] > 0.0:
+                for k in range(max(-half, -s), min(half, S - 1 - s) + 1):
+                    bump[s + k] += density[s] * kern[k + half]
+        B[0] = 0.0
+        for s in range(1, S):
+            B[s] = B[s - 1] + bump[s] + bump[s - 1]
+        total = B[S - 1]
+        for s in range(S):
+            B[s] /= total
+        for m in range(S + q):
+            k = min(int(at[m]), S - 2)
+            Bx[m] = B[k] + (at[m] - k) * (B[k + 1] - B[k])
+        for gi in range(len(gains)):
+            g = gains[gi]
+            m = 0
+            for i in range(1, q + 1):
+                level = i / (q + 1)
+                while m < S + q - 2 and (G[m + 1] + g * Bx[m + 1]) / (1.0 + g) < level:
+                    m += 1
+                f0 = (G[m] + g * Bx[m]) / (1.0 + g)
+                f1 = (G[m + 1] + g * Bx[m + 1]) / (1.0 + g)
+                frac = min(max((level - f0) / (f1 - f0), 0.0), 1.0) if f1 > f0 else 0.0
+                out[row, i - 1] = x[m] + frac * (x[m + 1] - x[m])
+            row += 1
 
 
 @njit(cache=True, error_model="numpy")

@@ -83,6 +83,7 @@ class CostResult:
         without evaluating again: ``points`` (P, S, 3) m, ``kappa`` (P, S) 1/m,
         ``clearance`` (P, S) m (exact below buffer + margin, larger values capped there
         or beyond), ``bounds`` (P, S) m (distance to the airspace's walls, negative outside),
+        ``obstacle`` (P, S) each sample's share of the obstacle term (they sum to it),
         ``speed`` (P, S) m/s and ``acceleration`` (P, S) m/s^2 (flown at cruise speed over
         the curve's length, as the dynamics term has them), ``residual`` (P, W) m (waypoint
         distance to the curve at its parameter). Cubic splines only.
@@ -146,6 +147,8 @@ def _terms_from_samples(
     clearance = problem.band.distance(points_o)
     bounds = problem.scenario.bounds_distance(points_o)
     sums = np.empty((P, 4))
+    # Each sample's share of the obstacle term, kept only when asked for.
+    shares = np.empty(clearance.shape if samples else (P, 0))
     _integrals(
         ds,
         kappa,
@@ -160,6 +163,7 @@ def _terms_from_samples(
         1.0 / cfg.airspace_scale_m,
         problem.curvature_norm,
         sums,
+        shares,
     )
     sq_dev = np.empty(at_waypoints.shape[:2])
     table, total = np.empty((P, len(TERMS))), np.empty(P)
@@ -174,6 +178,7 @@ def _terms_from_samples(
             "kappa": kappa,
             "clearance": clearance,
             "bounds": bounds,
+            "obstacle": shares,
             "speed": vel,
             "acceleration": acc,
             "residual": np.sqrt(sq_dev),
@@ -253,7 +258,7 @@ def _kinematics(V, A, weights, v_cruise, ds, kappa, vel, acc):
 
 @njit(cache=True, error_model="numpy")
 def _integrals(ds, kappa, vel, acc, ds_o, clearance, bounds, scale, reach, inv_m, inv_a,
-               curvature_norm, out):
+               curvature_norm, out, shares):
     """The curvature, dynamics and obstacle terms, normalised, and the length ``L``: ``(P, 4)``.
 
     Curvature: ``int kappa^2 ds * curvature_norm``. Dynamics: ``relu(scale_i * value_i +
@@ -261,8 +266,10 @@ def _integrals(ds, kappa, vel, acc, ds_o, clearance, bounds, scale, reach, inv_m
     (offset -1) and 1 - speed / v_min, integrated over ``ds`` and divided by ``L``.
     Obstacle: ``x^2 (1 + x^2)`` of the buffer-band depth ``relu(reach - d) / m`` plus the same
     of the airspace depth ``relu(-d_bounds) / a``, over its own samples (weights ``ds_o``,
-    ``(P, S_o)``: a cubic's are the same, a polyline's lie along its segments), over ``m``.
+    ``(P, S_o)``: a cubic's are the same, a polyline's lie along its segments), over ``m``;
+    each sample's share of it into ``shares`` ``(P, S_o)``, unless that has no columns.
     """
+    keep = shares.shape[1] > 0
     P, S = ds.shape
     for p in range(P):
         c, y, o, L = 0.0, 0.0, 0.0, 0.0
@@ -280,7 +287,10 @@ def _integrals(ds, kappa, vel, acc, ds_o, clearance, bounds, scale, reach, inv_m
             x = max(reach - clearance[p, s], 0.0) * inv_m
             b = max(-bounds[p, s], 0.0) * inv_a
             x, b = x * x, b * b
-            o += (x * (1.0 + x) + b * (1.0 + b)) * ds_o[p, s]
+            share = (x * (1.0 + x) + b * (1.0 + b)) * ds_o[p, s]
+            o += share
+            if keep:
+                shares[p, s] = share * inv_m
         out[p, 0] = c * curvature_norm
         out[p, 1] = y / max(L, 1e-9)
         out[p, 2] = o * inv_m

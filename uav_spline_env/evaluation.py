@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uav_spline_env.bspline import Spline
+from uav_spline_env.bspline import Spline, warp_knots
 from uav_spline_env.cost import TERMS, cost, cost_and_gradient, gradient_bases
 from uav_spline_env.metrics import Metrics, compute_metrics
 from uav_spline_env.problem import Problem
@@ -78,8 +78,9 @@ def warm_up() -> None:
     that no compute time includes either. Runs once per process; later calls return at once.
     """
     problem = warm_up_problem()
-    _, c = problem.cost_of_knots(problem.chord_knots())  # batched fit and cost
+    res, c = problem.cost_of_knots(problem.chord_knots(), samples=True)  # batched fit and cost
     spline = Spline(problem.full_knots(problem.chord_knots()), c[0], problem.degree)
+    warp_knots(problem.chord_knots(), res.samples["obstacle"][0] + 1.0, 0.5, 1.0)
     problem.band.distance_and_gradient(problem.waypoints)
     # The refinement's exact gradient (its own compiled integrals).
     cost_and_gradient(problem, spline.knots, spline.control_points,

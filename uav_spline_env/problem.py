@@ -195,13 +195,17 @@ class Problem:
         """J of one spline or a batch (full knot vectors); see :func:`uav_spline_env.cost.cost`."""
         return cost(self, knots, control_points, self.degree, samples)
 
-    def cost_of_knots(self, interior: np.ndarray) -> tuple[CostResult, np.ndarray]:
+    def cost_of_knots(
+        self, interior: np.ndarray, samples: bool = False
+    ) -> tuple[CostResult, np.ndarray]:
         """Fit and score a batch of interior knot vectors in one call (the GA's fitness).
 
         Parameters
         ----------
         interior : ndarray, shape (P, q)
             Repaired interior knots.
+        samples : bool
+            Also return the per-sample quantities (:attr:`CostResult.samples`).
 
         Returns
         -------
@@ -211,7 +215,7 @@ class Problem:
         """
         interior = np.atleast_2d(interior)
         c = self.fit(interior)
-        return cost(self, self.full_knots(interior), c, self.degree), c
+        return cost(self, self.full_knots(interior), c, self.degree, samples), c
 
     def polyline(self) -> Spline:
         """The raw track as a degree-1 spline through the waypoints (at ``params``)."""

@@ -10,9 +10,9 @@ def cost_batches(monkeypatch):
     batches = []
     original = Problem.cost_of_knots
 
-    def record(self, interior):
+    def record(self, interior, samples=False):
         batches.append(np.array(interior))
-        return original(self, interior)
+        return original(self, interior, samples)
 
     monkeypatch.setattr(Problem, "cost_of_knots", record)
     return batches

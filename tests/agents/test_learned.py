@@ -18,6 +18,7 @@ from agents.learned import (
 )
 from agents.refine import RefineConfig
 from agents.registry import SolverUnavailable, make_solver
+from agents.warp import WARP_GAINS, WARP_WIDTHS
 from uav_spline_env.config import CostConfig
 from uav_spline_env.io import scenario_from_dict
 from uav_spline_env.metrics import TOLERANCE_M
@@ -54,7 +55,9 @@ def test_sampling_keeps_the_best_placement(test_problems):
         g, s = greedy.solve(p), sampled.solve(p, seed=3)
         # The mean action is candidate 0, so sampling never loses to it.
         assert s.evaluation.total <= g.evaluation.total * (1 + 1e-9)
-        assert s.evaluations == sampled.samples and g.evaluations == 1
+        # The draws, then up to two rounds of knot warping of one batch each.
+        warped, batch = s.evaluations - sampled.samples, WARP_WIDTHS.size * WARP_GAINS.size
+        assert warped in (0, batch, 2 * batch) and g.evaluations == 1
         np.testing.assert_array_equal(s.spline.knots, sampled.solve(p, seed=3).spline.knots)
 
 
@@ -69,12 +72,12 @@ def test_sampling_never_loses_to_the_chord_knots(test_problems):
         goal=[150, 150, 390], obstacles=[])))
     for p in [climb, *test_problems[:8]]:
         assert ppo.solve(p).evaluation.total <= chord.solve(p).evaluation.total * (1 + 1e-9)
-    no_chord = PPOSolver(chord=False, samples=2, local_fraction=0.0)
+    no_chord = PPOSolver(chord=False, samples=2, local_fraction=0.0, warp_rounds=0)
     assert no_chord.best_knots(test_problems[0], np.random.default_rng(0))[1] == 2
 
 
 def test_second_round_searches_around_the_first_rounds_best(test_problems, cost_batches):
-    solver = PPOSolver(samples=48)
+    solver = PPOSolver(samples=48, warp_rounds=0)
     p = test_problems[0]
     knots, scored = solver.best_knots(p, np.random.default_rng(5))
     batches = list(cost_batches)  # the solver's own calls, before the checks below add any
@@ -89,8 +92,21 @@ def test_second_round_searches_around_the_first_rounds_best(test_problems, cost_
     best_first = batches[0][np.argmin(j[0])]
     spread = np.abs(batches[0] - batches[0][0]).mean()
     assert np.abs(batches[1] - best_first).mean() < spread
-    single = PPOSolver(samples=48, local_fraction=0.0)
+    single = PPOSolver(samples=48, local_fraction=0.0, warp_rounds=0)
     assert single.best_knots(p, np.random.default_rng(5))[1] == 48
+
+
+def test_knot_warping_after_the_draws_only_lowers_j(test_problems):
+    warped, plain = PPOSolver(), PPOSolver(warp_rounds=0)
+    batch = WARP_WIDTHS.size * WARP_GAINS.size
+    gains = []
+    for p in test_problems[:6]:
+        a, b = warped.solve(p, seed=1), plain.solve(p, seed=1)
+        # The same draws (warping draws no random numbers), then only improvements kept.
+        assert a.evaluation.total <= b.evaluation.total
+        assert a.evaluations - b.evaluations in (0, batch, 2 * batch)
+        gains.append(b.evaluation.total / a.evaluation.total)
+    assert max(gains) > 1.05  # it finds better knots on these dense layouts
 
 
 def test_no_shortcut_when_the_cost_samples_too_few_for_the_bound():
@@ -103,7 +119,8 @@ def test_no_shortcut_when_the_cost_samples_too_few_for_the_bound():
 
 def test_no_second_round_round_the_chord_knots(cost_batches):
     # An empty airspace with the shortcut off: none of the policy's 26 placements beats the
-    # chord-length knots, so the solve ends after round one.
+    # chord-length knots, so the solve ends after round one (and with nothing to avoid,
+    # there is no warping).
     clear = Problem.from_scenario(paper_like(11, n_obstacles=0))
     solver = PPOSolver(certify=0.0)
     spline, scored = solver.best_spline(clear, np.random.default_rng(0))
@@ -127,7 +144,7 @@ def test_a_chord_fit_at_the_lower_bound_is_kept_without_inference(monkeypatch):
     assert full.evaluation.total >= sol.evaluation.total / 1.01
     # A track that bends round obstacles is not certified.
     bent = Problem.from_scenario(paper_like(11))
-    assert ppo.solve(bent).evaluations == ppo.samples
+    assert ppo.solve(bent).evaluations >= ppo.samples
 
     def no_inference(*args, **kwargs):
         raise RuntimeError("inference")
@@ -161,7 +178,8 @@ def test_refine_starts_once_from_the_chord_knots_when_ppo_kept_them(monkeypatch)
 def test_decoding_settings_are_checked():
     for bad in (dict(samples=0), dict(samples=40.5), dict(temperatures=()),
                 dict(temperatures=(-1.0,)), dict(local_fraction=1.0),
-                dict(local_temperature=-0.5), dict(certify=-0.01)):
+                dict(local_temperature=-0.5), dict(certify=-0.01), dict(warp_rounds=-1),
+                dict(warp_rounds=1.5)):
         with pytest.raises(ValueError):
             PPOSolver(**bad)
     assert PPOSolver(samples=40.0).samples == 40

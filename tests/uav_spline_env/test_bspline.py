@@ -17,6 +17,7 @@ from uav_spline_env.bspline import (
     repair_knots,
     rescale_gaps,
     uniform_knots,
+    warp_knots,
 )
 
 
@@ -313,3 +314,56 @@ def test_chord_knots_of_few_points_spread_over_them(W):
     if W == 2:
         np.testing.assert_allclose(k, uniform_knots(14))
     assert np.diff(np.r_[0.0, k, 1.0]).min() > 0.005
+
+
+def _warp_oracle(interior, density, width, gain, fine=400_001):
+    """warp_knots restated on a fine grid: G exact, B the sampled smoothed density's
+    trapezoidal distribution (linear between samples), quantiles by interpolation."""
+    S, q = len(density), len(interior)
+    u = np.linspace(0.0, 1.0, S)
+    w = width / (q + 1)
+    half = int(np.ceil(3 * w * (S - 1)))
+    bump = np.convolve(density, np.exp(-0.5 * (np.arange(-half, half + 1) / (S - 1) / w) ** 2),
+                       mode="same")
+    B = np.r_[0.0, np.cumsum(bump[1:] + bump[:-1])]
+    x = np.linspace(0.0, 1.0, fine)
+    G = np.interp(x, np.r_[0.0, interior, 1.0], np.arange(q + 2) / (q + 1))
+    F = (G + gain * np.interp(x, u, B / B[-1])) / (1 + gain)
+    return np.interp(np.arange(1, q + 1) / (q + 1), F, x)
+
+
+def test_warp_knots_matches_a_fine_grid_restatement():
+    rng = np.random.default_rng(3)
+    interior = np.sort(rng.uniform(0.02, 0.98, 10))
+    density = rng.random(256) * (rng.random(256) < 0.06)
+    widths, gains = np.array([1 / 16, 1 / 4, 1.0]), np.array([0.1, 1.0, 3.0])
+    out = warp_knots(interior, density, widths, gains)
+    assert out.shape == (9, 10)
+    for k, (w, g) in enumerate((w, g) for w in widths for g in gains):  # widths outermost
+        np.testing.assert_allclose(out[k], _warp_oracle(interior, density, w, g), atol=1e-5)
+
+
+def test_warp_knots_gathers_knots_where_the_density_lies():
+    interior = uniform_knots(14, 3)  # 10 knots at multiples of 1/11
+    density = np.zeros(256)
+    density[150:160] = 1.0  # around u = 0.6
+    gains = np.array([0.0, 0.1, 0.3, 1.0, 3.0, 10.0])
+    out = warp_knots(interior, density, 0.5, gains)
+    np.testing.assert_array_equal(out[0], interior)  # gain 0: the knots themselves
+    near = (np.abs(out - 0.6) < 0.1).sum(axis=1)
+    assert (np.diff(near) >= 0).all() and near[-1] > near[0] + 3
+    assert (np.diff(out, axis=1) > 0).all() and ((out > 0) & (out < 1)).all()
+    # Only the density's shape matters, not its scale.
+    np.testing.assert_allclose(warp_knots(interior, 7.0 * density, 0.5, gains), out, atol=1e-14)
+
+
+def test_warp_knots_refuses_bad_input():
+    knots = uniform_knots(8, 3)
+    with pytest.raises(ValueError, match="density"):
+        warp_knots(knots, np.zeros(64), 0.5, 1.0)
+    with pytest.raises(ValueError, match="density"):
+        warp_knots(knots, -np.ones(64), 0.5, 1.0)
+    with pytest.raises(ValueError, match="widths"):
+        warp_knots(knots, np.ones(64), 0.0, 1.0)
+    with pytest.raises(ValueError, match="widths"):
+        warp_knots(knots, np.ones(64), 0.5, -1.0)

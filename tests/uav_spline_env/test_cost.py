@@ -88,6 +88,23 @@ def test_obstacle_term_vanishes_far_from_obstacles_and_grows_inside(paper_proble
     assert near > 0  # the chord fit of this scenario cuts into the margin band
 
 
+def test_per_sample_obstacle_shares_sum_to_the_term(paper_problem):
+    pb = paper_problem
+    rng = np.random.default_rng(4)
+    interior = pb.repair(pb.chord_knots() + 0.02 * rng.standard_normal((5, pb.n_interior)))
+    res, _ = pb.cost_of_knots(interior, samples=True)
+    shares = res.samples["obstacle"]
+    assert shares.shape == (5, len(pb.sample_params)) and (shares >= 0).all()
+    np.testing.assert_allclose(shares.sum(axis=1), res.terms["obstacle"], rtol=1e-12)
+    # Zero exactly where the sample is beyond the band and inside the airspace.
+    reach = pb.scenario.buffer + pb.cost_config.clearance_margin_m
+    clear = (res.samples["clearance"] >= reach) & (res.samples["bounds"] >= 0)
+    assert clear.any() and (~clear).any()
+    assert (shares[clear] == 0).all() and (shares[~clear] > 0).all()
+    # Without samples the batch's J is the same.
+    np.testing.assert_array_equal(pb.cost_of_knots(interior)[0].total, res.total)
+
+
 def test_polyline_curvature_is_menger():
     p = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0]], float)
     # Circle through the three points has radius sqrt(2)/2.
