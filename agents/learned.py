@@ -424,8 +424,9 @@ class PPOSolver:
     ends there (a little J traded for time). Each round is fitted and
     scored in one batched call, and the knots with the lowest J are kept. Then, where that
     spline breaks the clearance band (or leaves the airspace), up to ``warp_rounds`` rounds
-    of knot warping (:func:`agents.warp.warp_search`): its knots gathered where it does so,
-    in several ways scored in one batch, the best kept while it lowers J. More knots where
+    of knot warping (:func:`agents.warp.warp_search`, while the obstacle term is at least
+    half of J): its knots gathered where it does so, in several ways scored in one batch,
+    the best kept while it lowers J. More knots where
     the fit cuts a corner of the collision-free track let it follow the track there; the
     policy's placement says where the knots should be elsewhere. ``samples=1`` is the
     deterministic policy alone (``ppo-greedy``), without warping.

@@ -6,8 +6,10 @@ follow the track. One round of warping takes a spline's interior knots and, for 
 in :data:`WARP_WIDTHS` and gain in :data:`WARP_GAINS`, moves them towards where its samples
 break the clearance band or leave the airspace, each sample weighted by its share of J's
 obstacle term (:func:`uav_spline_env.bspline.warp_knots`); the batch is fitted and scored in
-one call and its best kept if it lowers J. The rounds stop when none does or the curve is
-clear. It draws no random numbers, and it never returns a higher J than it was given.
+one call and its best kept if it lowers J. The rounds stop when none does, or when the
+obstacle term is less than half of J (:data:`MIN_OBSTACLE_SHARE`; then clearance is not
+what makes J high, and warping rarely helped). It draws no random numbers, and it never
+returns a higher J than it was given.
 
 ``ppo`` runs it after the policy's draws (:class:`agents.learned.PPOSolver`); from the
 chord-length knots alone it does less well (the README's decoding table).
@@ -22,15 +24,25 @@ import numpy as np
 from uav_spline_env.bspline import warp_knots
 from uav_spline_env.problem import Problem
 
-__all__ = ["DEFAULT_WARP_ROUNDS", "WARP_GAINS", "WARP_WIDTHS", "WarpResult", "warp_search"]
+__all__ = [
+    "DEFAULT_WARP_ROUNDS",
+    "MIN_OBSTACLE_SHARE",
+    "WARP_GAINS",
+    "WARP_WIDTHS",
+    "WarpResult",
+    "warp_search",
+]
 
 #: Rounds of warping ``ppo`` runs after its draws.
 DEFAULT_WARP_ROUNDS = 2
 #: Smoothing widths of the clearance profile, in mean knot spans.
-WARP_WIDTHS = np.array([1 / 16, 1 / 8, 1 / 4, 1 / 2])
-#: Gains: how strongly the knots gather where the profile lies (widths and gains chosen on
-#: the validation scenarios, see the README).
+WARP_WIDTHS = np.array([1 / 16, 1 / 4])
+#: Gains: how strongly the knots gather where the profile lies. Widths and gains were chosen
+#: on the validation scenarios: twice the widths gained little more J for a third more time
+#: (see the README).
 WARP_GAINS = np.array([0.1, 0.3, 1.0, 3.0])
+#: Least share of J in the obstacle term for a round of warping.
+MIN_OBSTACLE_SHARE = 0.5
 
 
 class WarpResult(NamedTuple):
@@ -53,6 +65,7 @@ def warp_search(
     cost: float,
     shares: np.ndarray,
     rounds: int = DEFAULT_WARP_ROUNDS,
+    min_share: float = MIN_OBSTACLE_SHARE,
 ) -> WarpResult:
     """Up to ``rounds`` rounds of knot warping from one spline.
 
@@ -70,10 +83,13 @@ def warp_search(
         ``samples["obstacle"]``); all 0 for a clear curve, which is returned as it is.
     rounds : int
         Most rounds, >= 0.
+    min_share : float
+        A round runs only while the obstacle term is at least this share of J.
     """
     evaluations = 0
+    w = problem.cost_config.weights.obstacle
     for _ in range(rounds):
-        if not shares.any():
+        if not shares.any() or w * shares.sum() < min_share * cost:
             break
         cand = problem.repair(warp_knots(knots, shares, WARP_WIDTHS, WARP_GAINS))
         res, c = problem.cost_of_knots(cand, samples=True)
