@@ -89,7 +89,9 @@ def warp_search(
     evaluations = 0
     w = problem.cost_config.weights.obstacle
     for _ in range(rounds):
-        if not shares.any() or w * shares.sum() < min_share * cost:
+        # Nothing to pull towards (or a curve whose samples overflowed), or clearance is
+        # not what makes J high.
+        if not (shares.any() and np.isfinite(shares).all()) or w * shares.sum() < min_share * cost:
             break
         cand = problem.repair(warp_knots(knots, shares, WARP_WIDTHS, WARP_GAINS))
         res, c = problem.cost_of_knots(cand, samples=True)

@@ -5,8 +5,9 @@ policy in ``DIR`` (training statistics frozen, no reward normalisation: the solv
 saved observation statistics) deterministically, its mean action, on each scenario and prints
 the same metrics as ``uav-spline compare``, with the chord-length baseline's J beside it.
 A ``UavSplinePlace-v0`` policy places the knots once (``--samples K`` scores ``K`` placements
-from it instead, in the ``ppo`` method's two rounds); a ``UavSpline-v0`` policy is rolled out for
-its episode, as ``ppo-refine-env`` does. ``--csv FILE`` also writes the rows.
+from it instead, in the ``ppo`` method's two rounds, and warps the best as it does); a
+``UavSpline-v0`` policy is rolled out for its episode, as ``ppo-refine-env`` does.
+``--csv FILE`` also writes the rows.
 """
 
 from __future__ import annotations

@@ -54,6 +54,9 @@ def test_a_clear_curve_or_no_rounds_is_returned_as_given(chord_start, cost_batch
     share = p.cost_config.weights.obstacle * shares.sum() / j
     assert warp_search(p, knots, c, j, shares, min_share=share * 1.001).evaluations == 0
     assert warp_search(p, knots, c, j, shares, min_share=share * 0.999).evaluations > 0
+    bad = shares.copy()
+    bad[np.argmax(bad)] = np.nan
+    assert warp_search(p, knots, c, j, bad).evaluations == 0
     # A start no warp improves on is kept: one round, then the search stops.
     out = warp_search(p, knots, c, -np.inf, shares)
     assert out.cost == -np.inf and out.knots is knots
