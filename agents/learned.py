@@ -18,8 +18,8 @@
   neither is safe the problem escalates to more control points with chord knots (the policy
   is trained for a fixed count), then falls back on the planner's track and on the track
   split into short pieces (as ``ga+refine``: :func:`agents.refine.escalate`).
-* ``ppo+ga`` — "PPO-guided knot search": ``ppo``'s knots seed a short GA (10 % of the
-  default budget: population 64, 10 generations).
+* ``ppo+ga`` — "PPO-guided knot search": ``ppo``'s knots (its draws' best, not warped)
+  seed a short GA (10 % of the default budget: population 64, 10 generations).
 * ``ppo-refine-env`` — a closed-loop policy trained on ``UavSpline-v0``: from the chord-length
   knots it moves the knots for the env's episode (50 steps), seeing the current spline's
   curvature and clearance after every step; the lowest-J spline of the episode is kept.
@@ -607,15 +607,20 @@ class _PolicyGuided:
     samples : int
         ``ppo``'s knot vectors (default :data:`DEFAULT_SAMPLES`; its other settings are
         :class:`PPOSolver`'s defaults).
+    warp_rounds : int
+        ``ppo``'s rounds of knot warping (default :data:`agents.warp.DEFAULT_WARP_ROUNDS`;
+        ``ppo+ga``: 0, the GA being the search).
     """
 
     name: str = ""
     model_dir: str | None = None
     samples: int = DEFAULT_SAMPLES
+    warp_rounds: int = DEFAULT_WARP_ROUNDS
     placer: PPOSolver = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        placer = PPOSolver(model_dir=self.model_dir, samples=self.samples)
+        placer = PPOSolver(model_dir=self.model_dir, samples=self.samples,
+                           warp_rounds=self.warp_rounds)
         object.__setattr__(self, "placer", placer)
 
     @property
@@ -668,9 +673,10 @@ class PPORefineSolver(_PolicyGuided):
 
 @dataclass(frozen=True)
 class PPOGASolver(_PolicyGuided):
-    """PPO-guided knot search: the policy's knots seed a short GA."""
+    """PPO-guided knot search: the policy's knots (its draws, not warped) seed a short GA."""
 
     name: str = "ppo+ga"
+    warp_rounds: int = 0
     ga: GAConfig = GUIDED_GA
 
     def solve(self, problem: Problem, *, seed: int = 0) -> Solution:

@@ -107,6 +107,9 @@ def test_knot_warping_after_the_draws_only_lowers_j(test_problems):
         assert a.evaluations - b.evaluations in (0, batch, 2 * batch)
         gains.append(b.evaluation.total / a.evaluation.total)
     assert max(gains) > 1.05  # it finds better knots on these dense layouts
+    # ppo+refine refines the warped knots; ppo+ga's GA does its own search from the draws.
+    assert make_solver("ppo+refine").placer.warp_rounds == warped.warp_rounds
+    assert make_solver("ppo+ga").placer.warp_rounds == 0
 
 
 def test_no_shortcut_when_the_cost_samples_too_few_for_the_bound():
