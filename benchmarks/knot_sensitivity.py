@@ -13,7 +13,8 @@ the scenarios of J / J(ga):
 Then the shipped policy for comparison: its mean action's RMS distance from the GA's action
 (the free additive constant removed; the same for the chord-length knots), its greedy and
 best-of-48 J / J(ga), and how far a second GA seed lands from the first (the optimum's
-reproducibility). Last, whether a local search closes the gap from ``ppo``'s best draw: a
+reproducibility). Last, whether a local search closes the gap from ``ppo``'s best draw
+(before its knot warping, :mod:`agents.warp`, itself such a search): a
 compass (pattern) search in action space — every coordinate moved by ``+-delta`` in one
 batched call, the best move taken, ``delta`` halved when none improves — for a budget of
 ``LOCAL_BUDGETS`` more J evaluations.
@@ -80,7 +81,7 @@ def main() -> None:
     threadpool_limits(1)
     warm_up()
     policy = load_policy(None)
-    ppo = PPOSolver()
+    ppo = PPOSolver(warp_rounds=0)  # the draws' best: the start of both local searches
     single = {s: [] for s in SIGMAS}
     best = {s: [] for s in SIGMAS}
     rows: dict[str, list[float]] = {
