@@ -426,9 +426,9 @@ class PPOSolver:
     spline breaks the clearance band (or leaves the airspace), up to ``warp_rounds`` rounds
     of knot warping (:func:`agents.warp.warp_search`, while the obstacle term is at least
     half of J): its knots gathered where it does so, in several ways scored in one batch,
-    the best kept while it lowers J. More knots where
-    the fit cuts a corner of the collision-free track let it follow the track there; the
-    policy's placement says where the knots should be elsewhere. ``samples=1`` is the
+    the best kept while it lowers J. More knots where the fit cuts a corner of the
+    collision-free track let it follow the track there; the policy's placement says where
+    the knots should be elsewhere. ``samples=1`` is the
     deterministic policy alone (``ppo-greedy``), without warping.
 
     First of all (with ``samples > 1``), the chord-length fit is scored: when its J is within

@@ -13,7 +13,7 @@ warm solve; a single solve in ``compare`` is slower), all in the same run.
 ``--scenarios DIR`` adds a folder of scenario files.
 
 Run: ``python benchmarks/ppo_decoding.py [--seeds 8] [--n-test 24] [--scenarios DIR]``
-(2-4 minutes on 2 cores).
+(about 5 minutes on 2 cores).
 """
 
 from __future__ import annotations

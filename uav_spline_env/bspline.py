@@ -510,7 +510,6 @@ def rescale_gaps(gaps: np.ndarray, scale: np.ndarray, min_gap: float) -> np.ndar
     return out
 
 
-
 def warp_knots(
     interior: np.ndarray, density: np.ndarray, widths: np.ndarray, gains: np.ndarray
 ) -> np.ndarray:
@@ -519,10 +518,10 @@ def warp_knots(
     The knots of row ``(w, g)`` are the quantiles ``i / (q + 1)``, ``i = 1..q``, of
     ``(G + g B) / (1 + g)``, where ``G`` is the distribution whose quantiles are the given
     knots (uniform within each span, so gain 0 returns them up to rounding) and ``B`` that
-    of ``density``
-    smoothed by a Gaussian of standard deviation ``w / (q + 1)`` (``w`` in mean spans): the
-    higher the gain, the more knots gather where the density is, while the rest keep their
-    order and relative spacing.
+    of ``density`` smoothed by a Gaussian of standard deviation ``w / (q + 1)`` (``w`` in
+    mean spans; a trapezoidal distribution, linear between the samples): the higher the gain,
+    the more knots gather where the density is, while the rest keep their order and relative
+    spacing.
 
     Parameters
     ----------
