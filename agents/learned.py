@@ -8,10 +8,10 @@
   deviation in turn) are scored in one batched fit-and-cost call, then 13 draws around the
   best of them (at its standard deviation) unless that is the chord-length knots, and the
   lowest J is kept (sampling decoding, as learned routing heuristics do). Where that spline
-  still cuts into an obstacle's buffer, up to two rounds of knot warping
-  (:mod:`agents.warp`) gather its knots there. A chord-length fit within 1 % of J's lower
-  bound (a straight track clear of obstacles) is kept without inference. ``ppo-greedy`` is
-  the mean action alone.
+  still comes within an obstacle's clearance band (buffer + margin), up to two rounds of
+  knot warping (:mod:`agents.warp`) gather its knots there. A chord-length fit within 1 %
+  of J's lower bound (a straight track clear of obstacles) is kept without inference.
+  ``ppo-greedy`` is the mean action alone.
 * ``ppo+refine`` — ``ppo``'s knots, then the curvature-aware refinement
   (:func:`agents.refine.refine`). As in ``ga+refine``, the chord-length knots are refined
   too (when ``ppo`` did not keep them) and the better result kept (safe first), and if
@@ -535,13 +535,15 @@ class PPOSolver:
             return Spline(chord.full_knots, chord.control_points, problem.degree), 1
         entry, mean, std = policy.distribution(problem, chord)
 
-        def score(draws: np.ndarray) -> tuple:
-            """The lowest J of a batch of draws, with its draw, knots, control points and
-            per-sample shares of the obstacle term."""
+        def score(
+            draws: np.ndarray,
+        ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+            """The lowest J of a batch of draws (NaN never), with its draw, knots, control
+            points and per-sample shares of the obstacle term."""
             actions = policy.squash(draws)
             cand = knots_from_action(problem, actions, policy.alpha, base_knots=entry.chord_knots)
             res, c = problem.cost_of_knots(cand, samples=True)
-            i = int(np.argmin(res.total))
+            i = int(np.argmin(np.where(np.isnan(res.total), np.inf, res.total)))
             # Searched around next: PPO's action as the env clips it, SAC's draw before tanh.
             centre = draws[i] if policy.algo == "sac" else actions[i]
             return float(res.total[i]), centre, cand[i], c[i], res.samples["obstacle"][i]

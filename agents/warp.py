@@ -38,8 +38,8 @@ DEFAULT_WARP_ROUNDS = 2
 #: Smoothing widths of the clearance profile, in mean knot spans.
 WARP_WIDTHS = np.array([1 / 16, 1 / 4])
 #: Gains: how strongly the knots gather where the profile lies. Widths and gains were chosen
-#: on the validation scenarios: twice the widths gained little more J for a third more time
-#: (see the README).
+#: on the validation scenarios: four widths (16 knot vectors a round) gained little more J
+#: for a third more time (see the README).
 WARP_GAINS = np.array([0.1, 0.3, 1.0, 3.0])
 #: Least share of J in the obstacle term for a round of warping.
 MIN_OBSTACLE_SHARE = 0.5
@@ -85,6 +85,12 @@ def warp_search(
         Most rounds, >= 0.
     min_share : float
         A round runs only while the obstacle term is at least this share of J.
+
+    Returns
+    -------
+    WarpResult
+        The lowest-J spline seen (the start when no round lowered J), and the number of
+        knot vectors scored.
     """
     evaluations = 0
     w = problem.cost_config.weights.obstacle
@@ -96,8 +102,8 @@ def warp_search(
         cand = problem.repair(warp_knots(knots, shares, WARP_WIDTHS, WARP_GAINS))
         res, c = problem.cost_of_knots(cand, samples=True)
         evaluations += len(cand)
-        i = int(np.argmin(res.total))
-        if not res.total[i] < cost:  # also when NaN
+        i = int(np.argmin(np.where(np.isnan(res.total), np.inf, res.total)))
+        if not res.total[i] < cost:
             break
         knots, control_points, cost = cand[i], c[i], float(res.total[i])
         shares = res.samples["obstacle"][i]

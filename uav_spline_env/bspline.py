@@ -519,18 +519,20 @@ def warp_knots(
     ``(G + g B) / (1 + g)``, where ``G`` is the distribution whose quantiles are the given
     knots (uniform within each span, so gain 0 returns them up to rounding) and ``B`` that
     of ``density`` smoothed by a Gaussian of standard deviation ``w / (q + 1)`` (``w`` in
-    mean spans; a trapezoidal distribution, linear between the samples): the higher the gain,
-    the more knots gather where the density is, while the rest keep their order and relative
-    spacing.
+    mean spans; cut off at 3 standard deviations and at 0 and 1, not renormalised, so mass
+    near an end weighs less; a trapezoidal distribution, linear between the samples): the
+    higher the gain, the more knots gather where the density is, while the rest keep their
+    order and relative spacing.
 
     Parameters
     ----------
     interior : ndarray, shape (q,)
-        Increasing interior knots in (0, 1).
+        Non-decreasing interior knots in [0, 1].
     density : ndarray, shape (S,)
-        Non-negative weights at ``S >= 2`` uniform parameters ``linspace(0, 1, S)``, not all 0.
+        Finite non-negative weights at ``S >= 2`` uniform parameters ``linspace(0, 1, S)``,
+        not all 0; only their shape matters.
     widths, gains : ndarray, shape (W,) and (G,)
-        Smoothing widths, in mean knot spans (> 0), and gains (>= 0).
+        Smoothing widths, in mean knot spans (> 0), and gains (finite, >= 0).
 
     Returns
     -------
@@ -538,14 +540,24 @@ def warp_knots(
         Non-decreasing knots in [0, 1], widths outermost; not repaired
         (:func:`repair_knots`).
     """
-    interior = np.ascontiguousarray(interior, dtype=float)
-    density = np.ascontiguousarray(density, dtype=float)
-    widths = np.ascontiguousarray(np.atleast_1d(widths), dtype=float)
-    gains = np.ascontiguousarray(np.atleast_1d(gains), dtype=float)
-    if density.ndim != 1 or len(density) < 2 or not (density >= 0).all() or not density.any():
-        raise ValueError("density must be (S >= 2,) non-negative and not all 0")
-    if not ((widths > 0).all() and (gains >= 0).all()):
-        raise ValueError(f"widths must be > 0 and gains >= 0, got {widths} and {gains}")
+    # Fresh writable copies: numba compiles read-only arrays as another signature, which
+    # `warm_up` would not have loaded. The density is scaled to a maximum of 1, so that
+    # its smoothing neither overflows nor underflows.
+    interior = np.array(interior, dtype=float)
+    density = np.array(density, dtype=float)
+    widths = np.array(np.atleast_1d(widths), dtype=float)
+    gains = np.array(np.atleast_1d(gains), dtype=float)
+    if interior.ndim != 1 or not (
+        (interior >= 0).all() and (interior <= 1).all() and (np.diff(interior) >= 0).all()
+    ):
+        raise ValueError("interior must be (q,) non-decreasing knots in [0, 1]")
+    if (density.ndim != 1 or len(density) < 2 or not np.isfinite(density).all()
+            or not (density >= 0).all() or not density.any()):
+        raise ValueError("density must be (S >= 2,) finite, non-negative and not all 0")
+    if not ((widths > 0).all() and np.isfinite(gains).all() and (gains >= 0).all()):
+        raise ValueError(f"widths must be > 0 and gains finite and >= 0, got {widths} and "
+                         f"{gains}")
+    density /= density.max()
     out = np.empty((len(widths) * len(gains), len(interior)))
     _warp_knots(interior, density, widths, gains, out)
     return out

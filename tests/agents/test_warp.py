@@ -61,3 +61,18 @@ def test_a_clear_curve_or_no_rounds_is_returned_as_given(chord_start, cost_batch
     out = warp_search(p, knots, c, -np.inf, shares)
     assert out.cost == -np.inf and out.knots is knots
     assert out.evaluations == WARP_WIDTHS.size * WARP_GAINS.size
+
+
+def test_a_nan_candidate_does_not_end_the_round(chord_start, monkeypatch):
+    # numpy's argmin picks the first NaN; the search must pick the best finite J instead.
+    p, knots, c, j, shares = chord_start
+    original = Problem.cost_of_knots
+
+    def first_is_nan(self, interior, samples=False):
+        res, cc = original(self, interior, samples)
+        res.total[0] = np.nan
+        return res, cc
+
+    monkeypatch.setattr(Problem, "cost_of_knots", first_is_nan)
+    out = warp_search(p, knots, c, j, shares)
+    assert np.isfinite(out.cost) and out.cost < j

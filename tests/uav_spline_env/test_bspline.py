@@ -323,8 +323,8 @@ def _warp_oracle(interior, density, width, gain, fine=400_001):
     u = np.linspace(0.0, 1.0, S)
     w = width / (q + 1)
     half = int(np.ceil(3 * w * (S - 1)))
-    bump = np.convolve(density, np.exp(-0.5 * (np.arange(-half, half + 1) / (S - 1) / w) ** 2),
-                       mode="same")
+    kern = np.exp(-0.5 * (np.arange(-half, half + 1) / (S - 1) / w) ** 2)
+    bump = np.convolve(density, kern)[half:half + S]  # centred, cut at the ends
     B = np.r_[0.0, np.cumsum(bump[1:] + bump[:-1])]
     x = np.linspace(0.0, 1.0, fine)
     G = np.interp(x, np.r_[0.0, interior, 1.0], np.arange(q + 2) / (q + 1))
@@ -357,13 +357,42 @@ def test_warp_knots_gathers_knots_where_the_density_lies():
     np.testing.assert_allclose(warp_knots(interior, 7.0 * density, 0.5, gains), out, atol=1e-14)
 
 
+def test_warp_knots_is_exact_for_extreme_densities_and_read_only_input():
+    knots = uniform_knots(14, 3)
+    density = np.zeros(256)
+    density[[0, 100, 255]] = [1.0, 2.0, 0.5]
+    gains = np.array([0.0, 1.0, 5.0])
+    ref = warp_knots(knots, density, 0.25, gains)
+    for scale in (1e-320, 1e-300, 1e300, 1e307):  # neither underflow nor overflow
+        np.testing.assert_allclose(warp_knots(knots, scale * density, 0.25, gains), ref,
+                                   atol=1e-12)
+    frozen = knots.copy()
+    frozen.setflags(write=False)
+    np.testing.assert_array_equal(warp_knots(frozen, density, 0.25, gains), ref)
+
+
 def test_warp_knots_refuses_bad_input():
     knots = uniform_knots(8, 3)
-    with pytest.raises(ValueError, match="density"):
-        warp_knots(knots, np.zeros(64), 0.5, 1.0)
-    with pytest.raises(ValueError, match="density"):
-        warp_knots(knots, -np.ones(64), 0.5, 1.0)
-    with pytest.raises(ValueError, match="widths"):
-        warp_knots(knots, np.ones(64), 0.0, 1.0)
-    with pytest.raises(ValueError, match="widths"):
-        warp_knots(knots, np.ones(64), 0.5, -1.0)
+    ones = np.ones(64)
+    for density in (np.zeros(64), -ones, np.r_[np.inf, ones], np.r_[np.nan, ones], ones[:1]):
+        with pytest.raises(ValueError, match="density"):
+            warp_knots(knots, density, 0.5, 1.0)
+    for widths, gains in ((0.0, 1.0), (0.5, -1.0), (0.5, np.inf)):
+        with pytest.raises(ValueError, match="widths"):
+            warp_knots(knots, ones, widths, gains)
+    for bad in (knots[::-1], np.r_[knots, 1.2], np.r_[-0.1, knots], np.tile(knots, (2, 1))):
+        with pytest.raises(ValueError, match="interior"):
+            warp_knots(bad, ones, 0.5, 1.0)
+
+
+def test_warp_knots_compiles_one_signature_whatever_the_inputs_flags():
+    # A read-only array is another numba type: compiled inside a timed solve, not in warm_up.
+    from uav_spline_env.bspline import _warp_knots
+
+    knots = uniform_knots(14, 3)
+    frozen = knots.copy()
+    frozen.setflags(write=False)
+    density = np.ones(64)
+    warp_knots(knots, density, [0.5], [1.0])
+    warp_knots(frozen, density[::-1], np.array([0.5]), (1,))
+    assert len(_warp_knots.signatures) == 1
