@@ -78,8 +78,11 @@ def warm_up() -> None:
     that no compute time includes either. Runs once per process; later calls return at once.
     """
     problem = warm_up_problem()
-    res, c = problem.cost_of_knots(problem.chord_knots(), samples=True)  # batched fit and cost
-    spline = Spline(problem.full_knots(problem.chord_knots()), c[0], problem.degree)
+    # A batched fit and cost; two rows, since a batch of one is contiguous where a larger
+    # one is not, and numba compiles each layout apart.
+    knots = problem.chord_knots()
+    res, c = problem.cost_of_knots(np.stack([knots, knots]), samples=True)
+    spline = Spline(problem.full_knots(knots), c[0], problem.degree)
     warp_knots(problem.chord_knots(), res.samples["obstacle"][0] + 1.0, 0.5, 1.0)
     problem.band.distance_and_gradient(problem.waypoints)
     # The refinement's exact gradient (its own compiled integrals).

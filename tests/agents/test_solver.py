@@ -79,3 +79,35 @@ def test_cmaes_checks_the_seed_also_without_interior_knots():
     assert problem.n_interior == 0  # nothing to search: the solver returns the chord fit
     with pytest.raises(ValueError, match="seed: must be an integer >= 0"):
         make_solver("cmaes").solve(problem, seed=None)
+
+
+_NO_COMPILE_SCRIPT = """
+import gc, sys
+from numba.core.registry import CPUDispatcher
+from agents.registry import make_solver
+from uav_spline_env.evaluation import warm_up
+from uav_spline_env.problem import Problem
+from uav_spline_env.scenarios import paper_like
+
+warm_up()
+problem = Problem.from_scenario(paper_like(9001))
+solvers = [make_solver(m) for m in ("ga", "ppo", "ppo+refine", "chord+refine")]  # loads ppo
+def signatures():
+    return {d: len(d.signatures) for d in gc.get_objects() if isinstance(d, CPUDispatcher)}
+before = signatures()
+for s in solvers:
+    s.solve(problem, seed=0)
+after = signatures()
+print(sorted(d.__name__ for d in after if after[d] != before.get(d, 0)))
+"""
+
+
+def test_a_solve_after_the_warm_up_compiles_nothing():
+    # In a fresh process, as compare's workers are: a kernel compiled (or loaded from numba's
+    # cache) inside a solve would be timed as compute, seconds on a cold machine.
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _NO_COMPILE_SCRIPT], capture_output=True,
+                         text=True, timeout=300, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "[]"
