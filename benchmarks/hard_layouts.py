@@ -7,8 +7,9 @@ poles, a small airspace with a descent, a 5 km corridor slalom and an empty airs
 compiled paths that produced it: the curve from scipy's ``BSpline`` at 100,001 parameters,
 clearance from the numpy brute-force distances (``ObstacleField``), length and curvature from
 those samples, the clearance's minimum and the curvature's maximum zoomed into around the
-most extreme samples. Prints per method the collision-free count, the check's disagreements, and for
-``ppo`` the median J and time ratios to ``ga``.
+most extreme samples, and whether it stays inside the airspace. Prints per method the
+collision-free and inside-the-airspace counts, the check's disagreements, and for ``ppo``
+the median J and time ratios to ``ga``.
 
 ``--scenarios DIR`` runs the same on a folder of scenario files instead, e.g. the 38 files an
 independent tester wrote (``benchmarks/independent_scenarios/``: other airspace sizes, start
@@ -174,6 +175,10 @@ def check(scenario: Scenario, path: Path) -> list[str]:
         problems.append(f"min clearance {m.min_clearance_m:.3f} vs {clearance:.3f}")
     if m.collision_free != (clearance >= scenario.buffer - TOLERANCE_M):
         problems.append(f"collision_free {m.collision_free} vs clearance {clearance:.3f}")
+    lo, hi = np.asarray(scenario.bounds, dtype=float).T
+    excess = float(np.maximum(lo - x, x - hi).max())  # how far outside the airspace, m
+    if m.inside_bounds != (excess <= TOLERANCE_M):
+        problems.append(f"inside_bounds {m.inside_bounds} vs {excess:.4f} m outside")
     if not (np.allclose(x[0], scenario.start) and np.allclose(x[-1], scenario.goal)):
         problems.append("does not join start to goal")
     return problems
@@ -214,7 +219,9 @@ def main() -> None:
                 print(f"  {name} / {method}: {msg}")
             bad += bool(issues)
         free = sum(r["collision_free"] == "True" for r in runs.values())
-        print(f"{method:12s} collision-free {free}/{len(runs)}, disagreements {bad}")
+        inside = sum(r["inside_bounds"] == "True" for r in runs.values())
+        print(f"{method:12s} collision-free {free}/{len(runs)}, inside the airspace "
+              f"{inside}/{len(runs)}, disagreements {bad}")
     if "ppo" in by and "ga" in by:
         names = sorted(set(by["ppo"]) & set(by["ga"]))
         j = [float(by["ppo"][n]["cost_total"]) / float(by["ga"][n]["cost_total"]) for n in names]
