@@ -180,7 +180,7 @@ Fitness = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 def _judge(res: CostResult) -> tuple[np.ndarray, np.ndarray]:
     """J (NaN -> inf) and feasibility (no obstacle, airspace or dynamics penalty)."""
-    total = np.where(np.isfinite(res.total), res.total, np.inf)
+    total = res.ranked_total
     feasible = (res.terms["obstacle"] <= 0.0) & (res.terms["dynamics"] <= 0.0)
     return total, feasible
 

@@ -543,7 +543,7 @@ class PPOSolver:
             actions = policy.squash(draws)
             cand = knots_from_action(problem, actions, policy.alpha, base_knots=entry.chord_knots)
             res, c = problem.cost_of_knots(cand, samples=True)
-            i = int(np.argmin(np.where(np.isnan(res.total), np.inf, res.total)))
+            i = int(np.argmin(res.ranked_total))
             # Searched around next: PPO's action as the env clips it, SAC's draw before tanh.
             centre = draws[i] if policy.algo == "sac" else actions[i]
             return float(res.total[i]), centre, cand[i], c[i], res.samples["obstacle"][i]

@@ -35,8 +35,7 @@ logger = logging.getLogger(__name__)
 
 def _score(problem: Problem, interior: np.ndarray) -> np.ndarray:
     """J of repaired knot vectors ``(P, q) -> (P,)``, NaN mapped to inf."""
-    total = problem.cost_of_knots(interior)[0].total
-    return np.where(np.isfinite(total), total, np.inf)
+    return problem.cost_of_knots(interior)[0].ranked_total
 
 
 @dataclass(frozen=True)

@@ -102,7 +102,7 @@ def warp_search(
         cand = problem.repair(warp_knots(knots, shares, WARP_WIDTHS, WARP_GAINS))
         res, c = problem.cost_of_knots(cand, samples=True)
         evaluations += len(cand)
-        i = int(np.argmin(np.where(np.isnan(res.total), np.inf, res.total)))
+        i = int(np.argmin(res.ranked_total))
         if not res.total[i] < cost:
             break
         knots, control_points, cost = cand[i], c[i], float(res.total[i])

@@ -93,6 +93,12 @@ class CostResult:
     terms: dict[str, np.ndarray]
     samples: dict[str, np.ndarray] | None = None
 
+    @property
+    def ranked_total(self) -> np.ndarray:
+        """``total`` with every non-finite J (a failed fit) as +inf, shape (P,): what the
+        searches rank by, so that such a fit never wins."""
+        return np.where(np.isfinite(self.total), self.total, np.inf)
+
 
 def menger_curvature(points: np.ndarray) -> np.ndarray:
     """Discrete curvature ``4 area / (|a| |b| |c|)`` at the interior vertices of a polyline.

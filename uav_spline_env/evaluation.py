@@ -83,7 +83,7 @@ def warm_up() -> None:
     knots = problem.chord_knots()
     res, c = problem.cost_of_knots(np.stack([knots, knots]), samples=True)
     spline = Spline(problem.full_knots(knots), c[0], problem.degree)
-    warp_knots(problem.chord_knots(), res.samples["obstacle"][0] + 1.0, 0.5, 1.0)
+    warp_knots(knots, res.samples["obstacle"][0] + 1.0, 0.5, 1.0)
     problem.band.distance_and_gradient(problem.waypoints)
     # The refinement's exact gradient (its own compiled integrals).
     cost_and_gradient(problem, spline.knots, spline.control_points,

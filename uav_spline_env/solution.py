@@ -221,9 +221,10 @@ def _numbers(value: object, name: str) -> np.ndarray:
     return arr.astype(float)
 
 
-def write_json_atomic(path: str | os.PathLike, data: object) -> None:
-    """Write JSON to ``path`` atomically (:func:`uav_spline_env.io.write_text_atomic`)."""
-    write_text_atomic(path, json.dumps(data, indent=1, allow_nan=True) + "\n")
+def write_json_atomic(path: str | os.PathLike, data: object, allow_nan: bool = True) -> None:
+    """Write JSON to ``path`` atomically (:func:`uav_spline_env.io.write_text_atomic`);
+    ``allow_nan=False`` refuses NaN and infinities (ValueError, nothing written)."""
+    write_text_atomic(path, json.dumps(data, indent=1, allow_nan=allow_nan) + "\n")
 
 
 def write_solution(path: str | os.PathLike, solution: Solution) -> None:
@@ -234,7 +235,7 @@ def write_solution(path: str | os.PathLike, solution: Solution) -> None:
     ValueError
         A NaN or infinite number where the format has none (nothing is written).
     """
-    write_text_atomic(path, json.dumps(solution.to_dict(), indent=1, allow_nan=False) + "\n")
+    write_json_atomic(path, solution.to_dict(), allow_nan=False)
 
 
 class SolutionError(ValueError):
